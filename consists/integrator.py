@@ -86,6 +86,7 @@ class RunResult:
     stored_J: np.ndarray | None = None
     dissipated_J: np.ndarray | None = None
     external_work_J: np.ndarray | None = None
+    kernel: str = "reference"  # evaluation path taken: 'compiled' or 'reference: <why>'
 
 
 class Integrator:
@@ -119,6 +120,8 @@ class Integrator:
         return self.sys.evaluate(t, y)
 
     def _dense(self, y0, K, h, theta):
+        if self.sys.kernel is not None:
+            return self.sys.kernel.dense(y0, K, h, theta)
         p = np.cumprod(np.full(4, theta))
         return y0 + h * (K.T @ (_P @ p))
 
@@ -212,6 +215,10 @@ class Integrator:
         left and 'some candidate crossed' at the right; a bisection whenever two trials did not halve it.
         """
         s = self.sys
+        if s.kernel is not None:
+            th, yb, aux_b, fired, n_eval = s.kernel.locate(t0, y0, K, h, g0, g1, cand, self.opt.event_tol_s / h)
+            self.n_eval += n_eval
+            return th, yb, aux_b, fired
         a, b = 0.0, 1.0
         ga, gb = g0[cand].astype(float), g1[cand].astype(float)
         fa, fb = ga.copy(), gb.copy()  # Illinois-weighted end values
@@ -275,6 +282,9 @@ class Integrator:
         rows = np.concatenate([n + s.rear[J], n + s.front[J]])
         Q = K[:, rows].T @ _P  # dense output of the speeds involved only
         y0r = y0[rows]
+        if s.kernel is not None:
+            self._sample_at(t0, y0, K, h, s.kernel.flip_thetas(y0r, Q, h, aux0.dd[J], theta_end, J.size), theta_end)
+            return
 
         def rate(theta):
             p = np.stack([theta, theta**2, theta**3, theta**4], axis=1)
@@ -291,7 +301,10 @@ class Integrator:
             a = np.where(left, m, a)
             fa = np.where(left, fm, fa)
             b = np.where(left, b, m)
-        for th in np.unique(np.round(0.5 * (a + b), 6)):
+        self._sample_at(t0, y0, K, h, 0.5 * (a + b), theta_end)
+
+    def _sample_at(self, t0, y0, K, h, thetas, theta_end):
+        for th in np.unique(np.round(thetas, 6)):
             if 0 < th < theta_end:
                 ym = self._dense(y0, K, h, th)
                 _, aux_m = self._eval(t0 + th * h, ym)
@@ -360,6 +373,9 @@ class Integrator:
         return result
 
     def _step(self, t, y, dy, h):
+        if self.sys.kernel is not None:
+            self.n_eval += 6
+            return self.sys.kernel.step(t, y, dy, h, self.sc, self.opt.rtol)
         K = np.empty((7, y.size))
         K[0] = dy
         for i in range(1, 6):

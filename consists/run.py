@@ -6,9 +6,10 @@ import importlib.metadata as md
 import numpy as np
 
 from .builder import BuildInfo, build
+from .kernel import KernelUnavailable, attach
 from .integrator import Integrator, RunResult, SolverOptions
 from .recorder import NullRecorder, Recorder, RunMeta
-from .scenario import Scenario
+from .scenario import Scenario, ScenarioError
 from .system import TrainSystem
 
 
@@ -31,6 +32,10 @@ def simulate(sc: Scenario, text: str = "", recorder: Recorder | None = None, pro
              rtol_factor: float = 1.0) -> tuple[RunResult, TrainSystem, BuildInfo]:
     """Build the train of scenario ``sc`` and integrate it over ``run.t_end_s``."""
     system, info = build(sc)
+    try:
+        path = attach(system, sc.solver.kernel)
+    except KernelUnavailable as exc:
+        raise ScenarioError([("solver.kernel", str(exc).split(": ", 1)[1])]) from None
     rec = recorder or NullRecorder()
     rec.start(RunMeta(
         scenario_name=sc.scenario.name, scenario_text=text, body_names=system.body_names,
@@ -44,6 +49,7 @@ def simulate(sc: Scenario, text: str = "", recorder: Recorder | None = None, pro
     except BaseException as exc:  # interrupted (Ctrl-C) or a programming error: mark the logs incomplete
         rec.finish("incomplete", f"run aborted: {type(exc).__name__}: {exc}")
         raise
+    result.kernel = path
     rec.finish(result.status, result.reason)
     return result, system, info
 
@@ -72,7 +78,8 @@ def summary(result: RunResult, system: TrainSystem, sc: Scenario) -> dict:
         "reason": result.reason,
         "t_end_s": result.t_end_s,
         "wall_s": result.wall_s,
-        "solver": {"rtol": sc.solver.rtol, "max_step_s": sc.solver.max_step_s, **result.counters},
+        "solver": {"rtol": sc.solver.rtol, "max_step_s": sc.solver.max_step_s, "kernel": result.kernel,
+                   **result.counters},
         "connections": conns,
         "energy": result.energy,
         "momentum": {"final_Ns": system.momentum(v), "initial_Ns": system.momentum(system.v0)},

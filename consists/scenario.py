@@ -44,6 +44,9 @@ class SolverSettings(_Strict):
     rtol: float = Field(1e-7, ge=1e-12, le=1e-3, description="relative tolerance of the integrator")
     max_step_s: float = Field(1e-2, gt=0, le=0.1)
     event_tol_s: float = Field(1e-8, gt=0, le=1e-5, description="event location accuracy")
+    kernel: Literal["auto", "compiled", "reference"] = Field(
+        "auto", description="evaluation path: compiled (numba) where every part has a compiled twin, "
+        "else the numpy reference; 'compiled' fails if it cannot be used")
 
 
 class VehicleType(_Strict):

@@ -28,7 +28,7 @@ class ExternalForce:
     A force with static friction (a brake that holds a stopped car) also declares which bodies it
     holds at rest (``stuck()``, a rigid link to the ground whose reaction the integrator solves),
     guards (``guards``: fire upwards, e.g. a moving braked car's speed reaching zero, or a held car's
-    reaction exceeding the brake force) and ``reset(k, t, x, v) -> (body, kind)``.
+    reaction exceeding the brake force) and ``reset(k, t, x, v, reaction) -> (body, kind)``.
     """
 
     name = "external"
@@ -48,7 +48,7 @@ class ExternalForce:
     def guards(self, t: float, x: np.ndarray, v: np.ndarray, reaction: np.ndarray) -> np.ndarray:
         return np.zeros(0)
 
-    def reset(self, k: int, t: float, x: np.ndarray, v: np.ndarray) -> tuple[int, str]:
+    def reset(self, k: int, t: float, x: np.ndarray, v: np.ndarray, reaction: np.ndarray) -> tuple[int, str]:
         raise NotImplementedError
 
 
@@ -70,6 +70,7 @@ class Aux:
     v: np.ndarray
     reaction: np.ndarray  # ground reaction at bodies held at rest (static friction), N
     stuck: np.ndarray
+    g: np.ndarray | None = None  # the guard vector, when the evaluation computed it (compiled path)
 
 
 class TrainSystem:
@@ -106,6 +107,8 @@ class TrainSystem:
         self._lu_key = None
         self._lu = None
         self.n_ext_guards = sum(fe.n_guards for fe in self.external)
+        self.state_version = 0  # counts resets of external forces (a compiled kernel re-reads them)
+        self.kernel = None  # a consists.kernel.CompiledSystem, attached by consists.kernel.attach
 
     # --- state vector ------------------------------------------------------------------------
     def initial_y(self) -> np.ndarray:
@@ -170,6 +173,8 @@ class TrainSystem:
         return len(set(roots)) < len(roots)
 
     def evaluate(self, t: float, y: np.ndarray) -> tuple[np.ndarray, Aux]:
+        if self.kernel is not None:
+            return self.kernel.evaluate(t, y)
         x, v, _, _ = self.split(y)
         d, dd = self.strokes(x, v)
         S, rigid, lo, hi, cache = self.conns.forces(d, dd)
@@ -194,6 +199,8 @@ class TrainSystem:
         return dy, Aux(t, d, dd, S, rigid, lo, hi, cache, a, F_ext, x, v, reaction, stuck)
 
     def guards(self, aux: Aux) -> np.ndarray:
+        if aux.g is not None:
+            return aux.g
         g = self.conns.guards(aux.d, aux.dd, aux.S, aux.cache)
         if self.n_ext_guards:
             g = np.concatenate([g] + [fe.guards(aux.t, aux.x, aux.v, aux.reaction) for fe in self.external if fe.n_guards])
@@ -215,7 +222,8 @@ class TrainSystem:
         k = flat - nc
         for fe in self.external:
             if k < fe.n_guards:
-                body, kind = fe.reset(k, aux.t, aux.x, aux.v)
+                body, kind = fe.reset(k, aux.t, aux.x, aux.v, aux.reaction)
+                self.state_version += 1
                 return f"{fe.name}:{self.body_names[body]}", -1, kind
             k -= fe.n_guards
         raise IndexError(flat)

@@ -53,7 +53,6 @@ class PneumaticBrakes(ExternalForce):
         self.dir = np.sign(vb).astype(int)
         self.held = vb == 0.0
         self.dir[self.held] = 0
-        self._last_reaction = np.zeros(self.nb)
         times = set()
         for a, d, T in self.ramps:
             fin = np.isfinite(a)
@@ -93,15 +92,14 @@ class PneumaticBrakes(ExternalForce):
     def guards(self, t, x, v, reaction):
         vb = v[self.bodies]
         r = reaction[self.bodies]
-        self._last_reaction = r
         slip = np.abs(r) - self.capacity_N(t, np.zeros(self.nb)) - self.eps
         return np.where(self.held, slip, -vb * self.dir)
 
-    def reset(self, k, t, x, v):
+    def reset(self, k, t, x, v, reaction):
         body = int(self.bodies[k])
         if self.held[k]:
             self.held[k] = False
-            self.dir[k] = -int(np.sign(self._last_reaction[k])) or 1
+            self.dir[k] = -int(np.sign(reaction[body])) or 1
             return body, "brake_slip"
         self.held[k] = True
         self.dir[k] = 0

@@ -1,0 +1,160 @@
+"""Lowering a :class:`~consists.system.TrainSystem` into the flat arrays of the compiled kernel.
+
+:func:`lower` returns ``None`` and a reason when some part has no compiled twin (the run then uses the
+numpy reference path, which supports everything). Layout:
+
+* instances of every element group, in the connection set's group order: ``ik`` (kind, connection,
+  role, first flat guard, loading table start/length, unloading table start/length), ``pf`` (float
+  parameters by kind, see :mod:`consists.kernel.elements`), curve tables concatenated in ``tx``/``ty``;
+* connections: ``front``, ``rear``, initial stroke offset ``x0d``, ``scale`` (units in series),
+  ``off_c``, ``has_buff``;
+* external forces, at most one of each lowered kind, with their index in the system's list
+  (``ext_pos``: resistance, brakes, grade, curves; -1 when absent).
+
+Mode states change only in the reference ``reset`` methods (Python); :class:`CompiledSystem` copies
+them into the dynamic arrays ``D`` before the next evaluation (``sync``).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from buffers.friction_real import FrictionReal
+from buffers.friction_theoretical import FrictionTheoretical
+from buffers.spring import Spring
+from consists.forces.curvature import CurveResistance
+from consists.forces.grade import GradeForce
+from consists.forces.pneumatic import PneumaticBrakes
+from consists.forces.resistance import RunningResistance
+
+from .elements import FRICTION_REAL, FRICTION_THEORETICAL, SPRING
+
+_EXT_KINDS = (RunningResistance, PneumaticBrakes, GradeForce, CurveResistance)
+
+
+class _Tables:
+    def __init__(self):
+        self.x: list[float] = []
+        self.y: list[float] = []
+
+    def add(self, x, y) -> tuple[int, int]:
+        x, y = np.asarray(x, float), np.asarray(y, float)
+        start = len(self.x)
+        self.x.extend(x.tolist())
+        self.y.extend(y.tolist())
+        return start, len(x)
+
+
+def _friction_real(e: FrictionReal, tabs: _Tables):
+    pf = np.zeros((e.n, 9))
+    ik = np.zeros((e.n, 4), dtype=np.int64)
+    for i in range(e.n):
+        mL = e.FL.last[i] + 2
+        mU = e.FU.last[i] + 2
+        ik[i, 0:2] = tabs.add(e.FL.x[i, :mL], e.FL.y[i, :mL])
+        ik[i, 2:4] = tabs.add(e.FU.x[i, :mU], e.FU.y[i, :mU])
+    pf[:, 0], pf[:, 1], pf[:, 2], pf[:, 3] = e.T, e.K, e.ks, e.blend.astype(float)
+    pf[:, 4], pf[:, 5], pf[:, 6], pf[:, 7], pf[:, 8] = e.vl, e.vu, e.c, e.gain, e.vref
+    return FRICTION_REAL, pf, ik
+
+
+def _spring(e: Spring, tabs: _Tables):
+    pf = np.stack([e.k, e.f0, e.c, e.travel, e.ks, e.u_pre, e.f_travel], axis=1)
+    return SPRING, pf, np.zeros((e.n, 4), dtype=np.int64)
+
+
+def _friction_theoretical(e: FrictionTheoretical, tabs: _Tables):
+    pf = np.stack([e.kL, e.kU, e.travel, e.ks, e.f_bottom], axis=1)
+    return FRICTION_THEORETICAL, pf, np.zeros((e.n, 4), dtype=np.int64)
+
+
+_ELEMENTS = {FrictionReal: _friction_real, Spring: _spring, FrictionTheoretical: _friction_theoretical}
+
+
+def lower(system):
+    """``(P, reason)``: the static arrays of ``system``, or ``(None, why not)``."""
+    conns = system.conns
+    tabs = _Tables()
+    iks, pfs = [], []
+    for key in conns._keys:
+        g = conns.groups[key]
+        fn = _ELEMENTS.get(type(g.elem))
+        if fn is None:
+            return None, f"element model {key!r} has no compiled kernel"
+        if g.elem.n_state > 4:
+            return None, f"element model {key!r}: more state columns than the kernel keeps"
+        kind, pf, tab = fn(g.elem, tabs)
+        ik = np.zeros((g.elem.n, 8), dtype=np.int64)
+        ik[:, 0] = kind
+        ik[:, 1] = g.conn
+        ik[:, 2] = g.role
+        ik[:, 3] = conns.guard_slices[key].start + np.arange(g.elem.n) * g.elem.n_guards
+        ik[:, 4:8] = tab
+        iks.append(ik)
+        pfs.append(pf)
+    ni = sum(len(k) for k in iks)
+    width = max((p.shape[1] for p in pfs), default=1)
+    pf = np.zeros((ni, width))
+    r = 0
+    for p in pfs:
+        pf[r : r + len(p), : p.shape[1]] = p
+        r += len(p)
+    ik = np.concatenate(iks) if iks else np.zeros((0, 8), dtype=np.int64)
+    tx = np.array(tabs.x + [0.0, 1.0])  # never empty (numba types)
+    ty = np.array(tabs.y + [0.0, 0.0])
+
+    n, m = system.n, system.m
+    ext_pos = np.full(4, -1, dtype=np.int64)
+    found = {}
+    for k, fe in enumerate(system.external):
+        kinds = [q for q, cls in enumerate(_EXT_KINDS) if type(fe) is cls]
+        if not kinds:
+            return None, f"external force {type(fe).__name__} has no compiled kernel"
+        q = kinds[0]
+        if ext_pos[q] >= 0:
+            return None, f"more than one {type(fe).__name__}: the kernel takes one of each"
+        ext_pos[q] = k
+        found[q] = fe
+    res = np.zeros((n, 3))
+    if 0 in found:
+        fe = found[0]
+        res[:] = np.stack([np.broadcast_to(fe.A, n), np.broadcast_to(fe.B, n), np.broadcast_to(fe.C, n)], axis=1)
+    br_body = np.zeros(0, dtype=np.int64)
+    br_par = np.zeros((0, 3))
+    br_mu = np.zeros((0, 2), dtype=np.int64)
+    mu_x, mu_y = [0.0, 1.0], [1.0, 1.0]
+    ra = np.zeros((0, 0))
+    rd = np.zeros((0, 0))
+    rT = np.ones((0, 0))
+    if 1 in found:
+        fe = found[1]
+        br_body = fe.bodies.astype(np.int64)
+        br_par = np.stack([fe.full, fe.l0, fe.eps], axis=1)
+        br_mu = np.zeros((fe.nb, 2), dtype=np.int64)
+        for sp, mu, idx in fe.mu_groups:
+            start = len(mu_x)
+            mu_x.extend(np.asarray(sp, float).tolist())
+            mu_y.extend(np.asarray(mu, float).tolist())
+            br_mu[idx, 0] = start
+            br_mu[idx, 1] = len(sp)
+        if fe.ramps:
+            ra = np.stack([a for a, _, _ in fe.ramps]).astype(float)
+            rd = np.stack([d for _, d, _ in fe.ramps]).astype(float)
+            rT = np.stack([T for _, _, T in fe.ramps]).astype(float)
+        else:
+            ra, rd, rT = np.zeros((0, fe.nb)), np.zeros((0, fe.nb)), np.ones((0, fe.nb))
+
+    def profile(q, scale_attr, values_attr):
+        if q not in found:
+            return np.zeros((n, 2)), 0.0, np.zeros(0), np.zeros(0)
+        fe = found[q]
+        return (np.stack([np.broadcast_to(getattr(fe, scale_attr), n), np.broadcast_to(fe.length, n)], axis=1),
+                float(fe.offset), fe.starts.astype(float), np.asarray(getattr(fe, values_attr), float))
+
+    gr = profile(2, "mg", "grade")
+    cu = profile(3, "mgk", "curvature")
+    x0d = (system.x0[system.rear] - system.x0[system.front]).astype(float)
+    P = (n, m, system.ny, conns.n_guards, ik, pf, tx, ty, system.front.astype(np.int64),
+         system.rear.astype(np.int64), x0d, conns.scale.astype(float), conns.off_c.astype(float),
+         conns.has_buff.copy(), system.minv.astype(float), ext_pos, res, br_body, br_par, br_mu,
+         np.array(mu_x), np.array(mu_y), ra, rd, rT, *gr, *cu)
+    return P, ""

@@ -1,0 +1,189 @@
+"""Compiled right-hand side of the train: connection forces and guards, external forces, held bodies.
+
+Mirrors :meth:`consists.system.TrainSystem.evaluate` and :meth:`~consists.system.TrainSystem.guards`
+for the lowered families (see :mod:`consists.kernel.lower` for the array layout). Locked connections
+and bodies held by their brakes are constraints solved with the inverse of ``T_R M^-1 T_R^T`` that the
+reference system computes when the locked set changes (at events only); with no locked connection the
+matrix is diagonal and a held body's reaction is minus the net force on it.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from consists.forces.common import V_REG_MPS
+
+from .elements import (FRICTION_REAL, FRICTION_THEORETICAL, FT_LOCKED, NEVER, SPRING, friction_real,
+                       friction_theoretical, friction_theoretical_bounds, interp, spring)
+
+OPEN = 0
+
+
+@njit(cache=True)
+def _mean_over_length(front, length, starts, values):
+    """``consists.forces.common.mean_over_length`` for one vehicle."""
+    ns = starts.size
+    if ns == 0:
+        return 0.0
+    acc = 0.0
+    for k in range(ns):
+        span = np.inf if k == ns - 1 else starts[k + 1] - starts[k]
+        a = min(max(front - starts[k], 0.0), span)
+        b = min(max(front - length - starts[k], 0.0), span)
+        acc += (a - b) * values[k]
+    return acc / length
+
+
+@njit(cache=True, error_model="numpy")
+def evaluate(t, y, P, D):
+    """One evaluation: ``(dy, S, d, dd, a, F_ext, reaction, g, u, w, f, sgn, active, rigid, lo, hi)``,
+    the last three per connection, the five before per element instance."""
+    (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
+     ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
+     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals) = P
+    z, side, off_t, has_draft, held, bdir, R, Bs, inv = D
+    ni = ik.shape[0]
+    x = y[:n]
+    v = y[n:2 * n]
+    d = np.empty(m)
+    dd = np.empty(m)
+    for j in range(m):
+        d[j] = (x[rear[j]] - x[front[j]]) - x0d[j]
+        dd[j] = v[rear[j]] - v[front[j]]
+    S = np.zeros(m)
+    nb = br_body.size
+    g = np.full(n_conn_guards + nb, NEVER)
+    iu = np.zeros(ni)
+    iw = np.zeros(ni)
+    fi = np.zeros(ni)
+    sg = np.zeros(ni, dtype=np.int64)
+    act = np.zeros(ni, dtype=np.bool_)
+    u_act = np.zeros(m)
+    rigid = np.zeros(m, dtype=np.bool_)
+    lo = np.full(m, -np.inf)
+    hi = np.full(m, np.inf)
+    for i in range(ni):
+        j = ik[i, 1]
+        role = ik[i, 2]
+        s = side[j]
+        a_ = s != OPEN and (role == 0 or role == s)
+        off = off_c[j] if s > 0 else -off_t[j]
+        if a_:
+            u = s / scale[j] * (d[j] - off)
+            w = s / scale[j] * dd[j]
+        else:
+            u = 0.0  # rest stroke: 0 for every lowered family
+            w = 0.0
+        kind = ik[i, 0]
+        if kind == FRICTION_REAL:
+            f = friction_real(i, u, w, z, pf, ik, tx, ty, g, ik[i, 3], a_)
+        elif kind == SPRING:
+            f = spring(i, u, w, z, pf, g, ik[i, 3], a_)
+        else:  # FRICTION_THEORETICAL
+            f = friction_theoretical(i, u, w, z, pf, g, ik[i, 3], a_)
+            if a_ and z[i, 0] == FT_LOCKED:
+                blo, bhi = friction_theoretical_bounds(i, u, pf)
+                rigid[j] = True
+                lo[j] = blo if s > 0 else -bhi
+                hi[j] = bhi if s > 0 else -blo
+        f = max(f, 0.0)
+        iu[i], iw[i], fi[i], sg[i], act[i] = u, w, f, s, a_
+        if a_:
+            u_act[j] = u
+            if not rigid[j]:
+                S[j] = s * f
+    for j in range(m):  # the wrapper's guards: slack closing (buff, draft) or opening
+        if side[j] == OPEN:
+            g[2 * j] = d[j] - off_c[j] if has_buff[j] else NEVER
+            g[2 * j + 1] = -d[j] - off_t[j] if has_draft[j] else NEVER
+        else:
+            g[2 * j] = -u_act[j]
+            g[2 * j + 1] = NEVER
+    # external forces, each with its power for the energy account
+    k_ext = ext_pos.size
+    Pext = np.zeros(ny - 2 * n - m)
+    Fext = np.zeros(n)
+    for i in range(n):
+        fb = 0.0
+        if ext_pos[0] >= 0:  # running resistance (consists/forces/resistance.py)
+            f = -np.tanh(v[i] / V_REG_MPS) * res[i, 0] - (res[i, 1] + res[i, 2] * abs(v[i])) * v[i]
+            Pext[ext_pos[0]] += f * v[i]
+            fb += f
+        if ext_pos[2] >= 0:  # grade (consists/forces/grade.py)
+            f = -gr[i, 0] * _mean_over_length(gr_off + x[i], gr[i, 1], gr_starts, gr_vals)
+            Pext[ext_pos[2]] += f * v[i]
+            fb += f
+        if ext_pos[3] >= 0:  # curve resistance (consists/forces/curvature.py)
+            f = -cu[i, 0] * _mean_over_length(cu_off + x[i], cu[i, 1], cu_starts, cu_vals) * np.tanh(v[i] / V_REG_MPS)
+            Pext[ext_pos[3]] += f * v[i]
+            fb += f
+        Fext[i] = fb
+    cap0 = np.zeros(nb)
+    for b in range(nb):  # pneumatic brakes (consists/forces/pneumatic.py)
+        i = br_body[b]
+        lv = br_par[b, 1]
+        for r in range(ra.shape[0]):
+            lv += rd[r, b] * min(max((t - ra[r, b]) / rT[r, b], 0.0), 1.0)
+        lv = min(max(lv, 0.0), 1.0)
+        full = br_par[b, 0]
+        mu_v = 1.0
+        mu_0 = 1.0
+        if br_mu[b, 1] > 0:
+            mu_v = interp(mu_x, mu_y, br_mu[b, 0], br_mu[b, 1], abs(v[i]))
+            mu_0 = interp(mu_x, mu_y, br_mu[b, 0], br_mu[b, 1], 0.0)
+        cap0[b] = lv * (full * mu_0)
+        if not held[b]:
+            f = -bdir[b] * (lv * (full * mu_v))
+            Fext[i] += f
+            Pext[ext_pos[1]] += f * v[i]
+    a = Fext.copy()
+    for j in range(m):
+        a[front[j]] += S[j]
+        a[rear[j]] -= S[j]
+    for i in range(n):
+        a[i] *= minv[i]
+    reaction = np.zeros(n)
+    nr = R.size
+    if nr == 0:
+        for i in Bs:  # ground links only: the matrix is diag(1/m)
+            reaction[i] = -a[i] / minv[i]
+            a[i] = 0.0
+    elif nr + Bs.size > 0:
+        nc = nr + Bs.size
+        r = np.empty(nc)
+        for q in range(nr):
+            r[q] = a[rear[R[q]]] - a[front[R[q]]]
+        for q in range(Bs.size):
+            r[nr + q] = a[Bs[q]]
+        lam = inv @ r
+        for q in range(nr):
+            j = R[q]
+            S[j] = lam[q]
+            a[front[j]] += minv[front[j]] * lam[q]
+            a[rear[j]] -= minv[rear[j]] * lam[q]
+        for q in range(Bs.size):
+            i = Bs[q]
+            reaction[i] = -lam[nr + q]
+            a[i] -= minv[i] * lam[nr + q]
+        for i in Bs:
+            a[i] = 0.0
+    for i in range(ni):  # guards of locked gears: the constraint force against its bounds
+        j = ik[i, 1]
+        if act[i] and rigid[j]:
+            fm = sg[i] * S[j]
+            blo, bhi = friction_theoretical_bounds(i, iu[i], pf)
+            g[ik[i, 3]] = fm - bhi
+            g[ik[i, 3] + 1] = blo - fm
+    for b in range(nb):
+        i = br_body[b]
+        if held[b]:
+            g[n_conn_guards + b] = abs(reaction[i]) - cap0[b] - br_par[b, 2]
+        else:
+            g[n_conn_guards + b] = -v[i] * bdir[b]
+    dy = np.empty(ny)
+    dy[:n] = v
+    dy[n:2 * n] = a
+    for j in range(m):
+        dy[2 * n + j] = S[j] * dd[j]
+    dy[2 * n + m:] = Pext
+    return dy, S, d, dd, a, Fext, reaction, g, iu, iw, fi, sg, act, rigid, lo, hi
