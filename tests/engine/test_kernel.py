@@ -1,0 +1,201 @@
+"""The compiled path (consists.kernel) against the numpy reference it mirrors.
+
+Two levels: single evaluations in states set at random (every mode of every lowered family, held and
+sliding brakes, locked gears), compared field by field; and whole runs through the public API
+(scenario in, summary out) with ``solver.kernel`` set to each path.
+"""
+from __future__ import annotations
+
+import copy
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from consists.builder import build
+from consists.kernel import attach
+from consists.run import simulate, summary
+from consists.scenario import ScenarioError, validate
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def example(name: str, t_end: float | None = None) -> dict:
+    doc = tomllib.loads((ROOT / "examples" / name).read_text())
+    if t_end is not None:
+        doc["run"]["t_end_s"] = t_end
+    return doc
+
+
+def hilly_real_gears(n_wagons: int = 12) -> dict:
+    """Velocity-blend real-characteristic gears with rate effects, grade and curves, brakes that bring
+    cars to rest."""
+    doc = example("freight_emergency_braking.toml")
+    for vt in doc["vehicles"].values():
+        vt["gear"] = "blend"
+    doc["gears"] = {
+        "blend": {"model": "friction_real", "loading_stroke_m": [0, 0.01, 0.06], "loading_force_N": [0, 300e3, 1.2e6],
+                  "unloading_stroke_m": [0, 0.06], "unloading_force_N": [0, 300e3], "transition": "velocity_blend",
+                  "preload_N": 30e3, "friction_rate_gain": 0.3, "c_Ns_per_m": 1e4},
+    }
+    c = doc["consists"][0]
+    c["vehicles"] = ["loco", {"type": "wagon", "count": n_wagons}]
+    c["speed_kmh"] = 25
+    doc["forces"]["track"] = {"head_position_m": 100.0,
+                              "grade": [{"from_m": -300, "grade_permille": 6}, {"from_m": -20, "grade_permille": -4}],
+                              "curves": [{"from_m": -250, "radius_m": 400}, {"from_m": -60, "radius_m": float("inf")}]}
+    doc["run"]["t_end_s"] = 25.0
+    return doc
+
+
+def sprung_impact() -> dict:
+    """Preloaded spring buffers with a viscous term, driven into their solid stop."""
+    v = {"kind": "coach", "mass_kg": 50e3, "length_m": 26.0, "gear": "sprung"}
+    return {
+        "run": {"t_end_s": 0.8, "output_rate_hz": 200.0},
+        "vehicles": {"coach": v},
+        "gears": {"sprung": {"model": "spring", "k_N_per_m": 4e6, "preload_N": 20e3, "travel_m": 0.05,
+                             "c_Ns_per_m": 5e3}},
+        "consists": [{"name": "standing", "vehicles": [{"type": "coach", "count": 3}], "slack_m": 0.01},
+                     {"name": "moving", "vehicles": [{"type": "coach", "count": 2}], "speed_kmh": 12.0, "gap_m": 0.2}],
+    }
+
+
+def aar_freight() -> dict:
+    """The PB1 train, shortened: AAR real-characteristic gears (locked-stiffness transition)."""
+    from bench.run import pb1_doc
+
+    doc = pb1_doc(quick=True)
+    doc["run"]["t_end_s"] = 40.0  # to standstill: the brakes hold
+    return doc
+
+
+def _systems():
+    yield "freight, theoretical gears", example("freight_emergency_braking.toml")
+    yield "aar freight", aar_freight()
+    yield "hilly, velocity-blend gears", hilly_real_gears()
+    yield "sprung impact", sprung_impact()
+    yield "shunting impact", example("shunting_impact.toml")
+
+
+def _randomise(system, rng):
+    """A random state: speeds and strokes, every connection side, every element mode, brakes."""
+    n = system.n
+    y = system.initial_y()
+    y[:n] += rng.normal(0, 0.02, n)
+    y[n : 2 * n] = rng.normal(3.0, 1.0, n)
+    c = system.conns
+    c.side[:] = rng.choice([-1, 0, 1], size=c.m)
+    c.side[~c.has_draft & (c.side == -1)] = 0
+    for g in c.groups.values():
+        modes = sorted(g.elem.modes)
+        g.z[:, 0] = rng.choice(modes, size=g.elem.n)
+        if g.z.shape[1] > 1:
+            g.z[:, 1:] = rng.uniform(0.0, 0.03, size=(g.elem.n, g.z.shape[1] - 1))
+            g.z[:, 2:] *= 1e7
+        if hasattr(g.elem, "blend"):  # a velocity-blend gear only knows its two modes
+            g.z[g.elem.blend, 0] = rng.choice([3, 4], size=int(g.elem.blend.sum()))
+            g.z[~g.elem.blend & (g.z[:, 0] == 4), 0] = 0
+    c.version += 1
+    for fe in system.external:
+        if hasattr(fe, "held"):
+            fe.held[:] = rng.random(fe.nb) < 0.3
+            fe.dir[:] = np.where(fe.held, 0, rng.choice([-1, 1], size=fe.nb))
+    system.state_version += 1
+    return y
+
+
+@pytest.mark.parametrize("name,doc", list(_systems()), ids=[n for n, _ in _systems()])
+def test_one_evaluation_equals_the_reference(name, doc):
+    system, _ = build(validate(doc))
+    assert attach(system, "compiled") == "compiled"
+    kern = system.kernel
+    rng = np.random.default_rng(7)
+    for trial in range(40):
+        y = _randomise(system, rng)
+        t = rng.uniform(0, 20)
+        dy_k, ak = kern.evaluate(t, y)
+        system.kernel = None
+        dy_r, ar = system.evaluate(t, y)
+        g_r = system.guards(ar)
+        system.kernel = kern
+        scale = np.maximum(np.abs(dy_r), 1.0)
+        np.testing.assert_allclose(dy_k / scale, dy_r / scale, rtol=0, atol=1e-11, err_msg=f"{name} dy, trial {trial}")
+        np.testing.assert_allclose(ak.S, ar.S, rtol=1e-11, atol=1e-6, err_msg=f"{name} S, trial {trial}")
+        np.testing.assert_allclose(ak.reaction, ar.reaction, rtol=1e-11, atol=1e-6)
+        np.testing.assert_array_equal(ak.rigid, ar.rigid)
+        np.testing.assert_array_equal(ak.stuck, ar.stuck)
+        np.testing.assert_allclose(ak.lo, ar.lo, rtol=1e-12)
+        np.testing.assert_allclose(ak.hi, ar.hi, rtol=1e-12)
+        gs = np.maximum(np.abs(g_r), 1.0)
+        np.testing.assert_allclose(ak.g / gs, g_r / gs, rtol=0, atol=1e-11, err_msg=f"{name} guards, trial {trial}")
+        for key in system.conns.groups:  # what the resets read
+            for a, b in zip(ak.cache[key], ar.cache[key][:5]):
+                np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-11, atol=1e-9)
+
+
+def _both(doc):
+    out = {}
+    for path in ("compiled", "reference"):
+        d = copy.deepcopy(doc)
+        d.setdefault("solver", {})["kernel"] = path
+        sc = validate(d)
+        result, system, _ = simulate(sc, "")
+        out[path] = summary(result, system, sc)
+    return out["compiled"], out["reference"]
+
+
+@pytest.mark.parametrize("doc", [example("two_car_impact.toml"), example("shunting_impact.toml"),
+                                 example("rescue_braking.toml"), example("freight_emergency_braking.toml", 14.0),
+                                 aar_freight(), hilly_real_gears(), sprung_impact()],
+                         ids=["two_car_impact", "shunting_impact", "rescue_braking", "freight_emergency", "aar_freight",
+                              "hilly_real", "sprung_impact"])
+def test_runs_equal_the_reference(doc):
+    k, r = _both(doc)
+    assert k["status"] == r["status"] == "complete"
+    assert k["solver"]["kernel"] == "compiled" and r["solver"]["kernel"].startswith("reference")
+    peak = max(max(c["max_compression_N"], c["max_tension_N"]) for c in r["connections"])
+    for ck, cr in zip(k["connections"], r["connections"]):
+        for f in ("max_compression_N", "max_tension_N"):
+            assert abs(ck[f] - cr[f]) <= 1e-5 * peak, (ck["name"], f, ck[f], cr[f])
+    assert [e["kind"] for e in k["events"]] == [e["kind"] for e in r["events"]]
+    te_k = np.array([e["t_s"] for e in k["events"]])
+    te_r = np.array([e["t_s"] for e in r["events"]])
+    # 1e-5 s, not the 1e-8 s location tolerance: a slack that closes at a grazing stroke rate (1e-9 m/s
+    # in the shunting case) has an ill-conditioned time that round-off moves by microseconds
+    assert np.max(np.abs(te_k - te_r), initial=0.0) < 1e-5
+    ke0 = k["energy"]["initial_kinetic_J"]
+    assert abs(k["energy"]["balance_error_J"]) < 1e-6 * ke0
+    assert abs(k["energy"]["dissipated_J"] - r["energy"]["dissipated_J"]) < 1e-6 * ke0
+
+
+@pytest.mark.parametrize("doc,kinds", [
+    (hilly_real_gears(), {"brake_hold", "slack_closed_buff", "slack_closed_draft"}),
+    (aar_freight(), {"reversal", "on_loading", "on_unloading", "brake_hold"}),
+    (sprung_impact(), {"bottoming", "solid_released", "contact", "slack_closed_buff"}),
+    (example("freight_emergency_braking.toml", 14.0), {"lock", "unlock_loading", "unlock_unloading"}),
+], ids=["hilly", "aar", "sprung", "theoretical"])
+def test_the_cases_reach_the_modes_they_are_meant_to_compare(doc, kinds):
+    """The comparisons above prove little unless the cases reach these modes and events."""
+    k, _ = _both(doc)
+    seen = {e["kind"] for e in k["events"]}
+    assert kinds <= seen, seen
+
+
+def test_the_hilly_case_has_every_lowered_external_force():
+    system, _ = build(validate(hilly_real_gears()))
+    names = {type(fe).__name__ for fe in system.external}
+    assert {"GradeForce", "CurveResistance", "PneumaticBrakes", "RunningResistance"} <= names
+
+
+def test_auto_falls_back_and_compiled_refuses_with_the_path():
+    doc = example("en15227_s1_identical_units.toml", 0.05)
+    sc = validate(doc)
+    result, system, _ = simulate(sc, "")
+    assert result.kernel.startswith("reference: element model")
+    doc["solver"]["kernel"] = "compiled"
+    with pytest.raises(ScenarioError) as exc:
+        simulate(validate(doc), "")
+    path, msg = exc.value.problems[0]
+    assert path == "solver.kernel" and "no compiled kernel" in msg
