@@ -13,6 +13,7 @@ the same instant until every guard is negative.
 """
 from __future__ import annotations
 
+import bisect
 import time
 from dataclasses import dataclass, field
 
@@ -129,13 +130,16 @@ class Integrator:
         s = self.sys
         x, v, W, Wext = s.split(y)
         S = aux.S
-        c = S > self._peak_c
-        self._peak_c = np.where(c, S, self._peak_c)
-        self._t_c = np.where(c, aux.t, self._t_c)
-        tt = -S > self._peak_t
-        self._peak_t = np.where(tt, -S, self._peak_t)
-        self._t_t = np.where(tt, aux.t, self._t_t)
-        self._stroke = np.maximum(self._stroke, s.conns.gear_stroke(aux.d))
+        if s.kernel is not None:
+            s.kernel.track_peaks(aux, self._peak_c, self._t_c, self._peak_t, self._t_t, self._stroke)
+        else:
+            c = S > self._peak_c
+            self._peak_c = np.where(c, S, self._peak_c)
+            self._t_c = np.where(c, aux.t, self._t_c)
+            tt = -S > self._peak_t
+            self._peak_t = np.where(tt, -S, self._peak_t)
+            self._t_t = np.where(tt, aux.t, self._t_t)
+            self._stroke = np.maximum(self._stroke, s.conns.gear_stroke(aux.d))
         if not self._listening:
             return
         stored = s.conns.stored(aux.d, aux.dd)
@@ -325,7 +329,8 @@ class Integrator:
             h = opt.first_step_s
             last_progress = wall0
             while t < t_end - 1e-12:
-                t_stop = min([t_end] + [ts for ts in schedule if ts > t + 1e-12])
+                k = bisect.bisect_right(schedule, t + 1e-12)  # the next scheduled input change
+                t_stop = min(schedule[k], t_end) if k < len(schedule) else t_end
                 h = min(h, opt.max_step_s, t_stop - t)
                 y1, K, err, aux1 = self._step(t, y, dy, h)
                 if not np.all(np.isfinite(y1)):

@@ -15,7 +15,7 @@ from consists.system import Aux, TrainSystem
 
 from .lower import lower
 from .rhs import evaluate as _evaluate
-from .solver import A, B, C, E, PD, dense, flip_thetas, locate, step
+from .solver import A, B, C, E, PD, dense, flip_thetas, locate, step, track_peaks
 
 MODES = ("auto", "compiled", "reference")
 
@@ -109,6 +109,10 @@ class CompiledSystem:
         return dense(y0, K, h, theta, PD)
 
     flip_thetas = staticmethod(flip_thetas)
+
+    def track_peaks(self, aux, peak_c, t_c, peak_t, t_t, stroke):
+        c = self.sys.conns
+        track_peaks(aux.t, aux.S, aux.d, c.side, c.off_c, c.off_t, peak_c, t_c, peak_t, t_t, stroke)
 
 
 def attach(system: TrainSystem, mode: str = "auto") -> str:

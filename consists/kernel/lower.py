@@ -119,7 +119,7 @@ def lower(system):
         fe = found[0]
         res[:] = np.stack([np.broadcast_to(fe.A, n), np.broadcast_to(fe.B, n), np.broadcast_to(fe.C, n)], axis=1)
     br_body = np.zeros(0, dtype=np.int64)
-    br_par = np.zeros((0, 3))
+    br_par = np.zeros((0, 4))
     br_mu = np.zeros((0, 2), dtype=np.int64)
     mu_x, mu_y = [0.0, 1.0], [1.0, 1.0]
     ra = np.zeros((0, 0))
@@ -128,9 +128,10 @@ def lower(system):
     if 1 in found:
         fe = found[1]
         br_body = fe.bodies.astype(np.int64)
-        br_par = np.stack([fe.full, fe.l0, fe.eps], axis=1)
+        br_par = np.stack([fe.full, fe.l0, fe.eps, np.ones(fe.nb)], axis=1)  # .., friction at rest
         br_mu = np.zeros((fe.nb, 2), dtype=np.int64)
         for sp, mu, idx in fe.mu_groups:
+            br_par[idx, 3] = np.interp(0.0, sp, mu)
             start = len(mu_x)
             mu_x.extend(np.asarray(sp, float).tolist())
             mu_y.extend(np.asarray(mu, float).tolist())
@@ -153,8 +154,18 @@ def lower(system):
     gr = profile(2, "mg", "grade")
     cu = profile(3, "mgk", "curvature")
     x0d = (system.x0[system.rear] - system.x0[system.front]).astype(float)
+    gmap = np.zeros((conns.n_guards, 2), dtype=np.int64)  # flat guard -> (instance or -1: wrapper, column)
+    gmap[: 2 * m, 0] = -1
+    gmap[: 2 * m, 1] = np.tile([0, 1], m)
+    start = 0
+    for key in conns._keys:
+        g = conns.groups[key]
+        for i in range(g.elem.n):
+            for c in range(g.elem.n_guards):
+                gmap[conns.guard_slices[key].start + i * g.elem.n_guards + c] = (start + i, c)
+        start += g.elem.n
     P = (n, m, system.ny, conns.n_guards, ik, pf, tx, ty, system.front.astype(np.int64),
          system.rear.astype(np.int64), x0d, conns.scale.astype(float), conns.off_c.astype(float),
          conns.has_buff.copy(), system.minv.astype(float), ext_pos, res, br_body, br_par, br_mu,
-         np.array(mu_x), np.array(mu_y), ra, rd, rT, *gr, *cu)
+         np.array(mu_x), np.array(mu_y), ra, rd, rT, *gr, *cu, gmap)
     return P, ""

@@ -40,7 +40,7 @@ def evaluate(t, y, P, D):
     the last three per connection, the five before per element instance."""
     (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
-     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals) = P
+     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap) = P
     z, side, off_t, has_draft, held, bdir, R, Bs, inv = D
     ni = ik.shape[0]
     x = y[:n]
@@ -127,11 +127,9 @@ def evaluate(t, y, P, D):
         lv = min(max(lv, 0.0), 1.0)
         full = br_par[b, 0]
         mu_v = 1.0
-        mu_0 = 1.0
         if br_mu[b, 1] > 0:
             mu_v = interp(mu_x, mu_y, br_mu[b, 0], br_mu[b, 1], abs(v[i]))
-            mu_0 = interp(mu_x, mu_y, br_mu[b, 0], br_mu[b, 1], 0.0)
-        cap0[b] = lv * (full * mu_0)
+        cap0[b] = lv * (full * br_par[b, 3])
         if not held[b]:
             f = -bdir[b] * (lv * (full * mu_v))
             Fext[i] += f
@@ -187,3 +185,60 @@ def evaluate(t, y, P, D):
         dy[2 * n + j] = S[j] * dd[j]
     dy[2 * n + m:] = Pext
     return dy, S, d, dd, a, Fext, reaction, g, iu, iw, fi, sg, act, rigid, lo, hi
+
+
+@njit(cache=True)
+def _element(kind, i, u, w, z, pf, ik, tx, ty, g, go, active):
+    if kind == FRICTION_REAL:
+        return friction_real(i, u, w, z, pf, ik, tx, ty, g, go, active)
+    if kind == SPRING:
+        return spring(i, u, w, z, pf, g, go, active)
+    return friction_theoretical(i, u, w, z, pf, g, go, active)
+
+
+@njit(cache=True)
+def guard_values(y, cand, P, D):
+    """The guards ``cand`` only, from the state alone: ``(values, True)``, or ``(_, False)`` when one of
+    them needs the whole train (a held brake's reaction, a locked gear's constraint force). Same
+    arithmetic as :func:`evaluate`, so the values are those the full evaluation would give."""
+    (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
+     ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
+     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap) = P
+    z, side, off_t, has_draft, held, bdir, R, Bs, inv = D
+    out = np.empty(cand.size)
+    scratch = np.empty(4)
+    for q in range(cand.size):
+        flat = cand[q]
+        if flat >= n_conn_guards:  # a brake: sliding -v dir is local, held needs the reaction
+            b = flat - n_conn_guards
+            if held[b]:
+                return out, False
+            out[q] = -y[n + br_body[b]] * bdir[b]
+            continue
+        i, c = gmap[flat, 0], gmap[flat, 1]
+        j = ik[i, 1] if i >= 0 else flat // 2
+        d = (y[rear[j]] - y[front[j]]) - x0d[j]
+        s = side[j]
+        if i < 0:  # the wrapper's slack guards
+            if s == OPEN:
+                if c == 0:
+                    out[q] = d - off_c[j] if has_buff[j] else NEVER
+                else:
+                    out[q] = -d - off_t[j] if has_draft[j] else NEVER
+            else:
+                out[q] = -(s / scale[j] * (d - (off_c[j] if s > 0 else -off_t[j]))) if c == 0 else NEVER
+            continue
+        role = ik[i, 2]
+        a_ = s != OPEN and (role == 0 or role == s)
+        if not a_:
+            out[q] = NEVER
+            continue
+        kind = ik[i, 0]
+        if kind == FRICTION_THEORETICAL and z[i, 0] == FT_LOCKED:
+            return out, False
+        off = off_c[j] if s > 0 else -off_t[j]
+        u = s / scale[j] * (d - off)
+        w = s / scale[j] * (y[n + rear[j]] - y[n + front[j]])
+        _element(kind, i, u, w, z, pf, ik, tx, ty, scratch, 0, a_)
+        out[q] = scratch[c]
+    return out, True

@@ -11,7 +11,7 @@ from numba import njit
 
 from consists import integrator as _ref
 
-from .rhs import evaluate
+from .rhs import evaluate, guard_values
 
 A = np.zeros((6, 6))
 for _i, _row in enumerate(_ref._A):
@@ -66,9 +66,24 @@ def step(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E):
 
 
 @njit(cache=True, error_model="numpy")
+def _guards_at(t, y, cand, P, D):
+    """Candidate guards at ``(t, y)``: from the state alone when they allow it, else from a full
+    evaluation. Returns the values and the number of full evaluations made (0 or 1)."""
+    gm, ok = guard_values(y, cand, P, D)
+    if ok:
+        return gm, 0
+    g = evaluate(t, y, P, D)[7]
+    for q in range(cand.size):
+        gm[q] = g[cand[q]]
+    return gm, 1
+
+
+@njit(cache=True, error_model="numpy")
 def locate(t0, y0, K, h, g0, g1, cand, tol, P, D, PD):
     """Earliest upward crossing among the candidate guards, on theta in (0, 1]: the vector Illinois
-    iteration of ``Integrator._locate``. Returns ``(theta, y, evaluation, fired mask, evaluations)``."""
+    iteration of ``Integrator._locate``, with the guards of each trial point computed alone where they
+    can be, and one full evaluation at the crossing. Returns ``(theta, y, evaluation, fired mask,
+    full evaluations)``."""
     nc = cand.size
     a, b = 0.0, 1.0
     ga = np.empty(nc)
@@ -79,25 +94,22 @@ def locate(t0, y0, K, h, g0, g1, cand, tol, P, D, PD):
     fa = ga.copy()
     fb = gb.copy()
     n_eval = 0
-    have_b = False
     yb = y0
-    out_b = evaluate(t0, y0, P, D)  # placeholder of the right type, replaced below
-    n_eval += 1
     last = 0
     w_prev2, w_prev = 1.0, 1.0
     if np.any(ga >= 0):
         mth = min(tol, 0.5)
         ym = dense(y0, K, h, mth, PD)
-        out_m = evaluate(t0 + mth * h, ym, P, D)
-        n_eval += 1
-        gm = np.empty(nc)
-        for q in range(nc):
-            gm[q] = out_m[7][cand[q]]
+        gm, ne = _guards_at(t0 + mth * h, ym, cand, P, D)
+        n_eval += ne
         if np.any(gm > 0):
-            return mth, ym, out_m, gm > 0, n_eval
+            b, yb = mth, ym
+            out_b = evaluate(t0 + b * h, yb, P, D)
+            return b, yb, out_b, out_b[7][cand] > 0, n_eval + 1
         a = mth
         ga = gm
         fa = gm.copy()
+    have_b = False
     while b - a > tol:
         pos = gb > 0
         stalled = (b - a) > 0.5 * w_prev2
@@ -118,13 +130,10 @@ def locate(t0, y0, K, h, g0, g1, cand, tol, P, D, PD):
                         mth = th
             mth = min(max(mth, a + 0.25 * tol), b - 0.25 * tol)
         ym = dense(y0, K, h, mth, PD)
-        out_m = evaluate(t0 + mth * h, ym, P, D)
-        n_eval += 1
-        gm = np.empty(nc)
-        for q in range(nc):
-            gm[q] = out_m[7][cand[q]]
+        gm, ne = _guards_at(t0 + mth * h, ym, cand, P, D)
+        n_eval += ne
         if np.any(gm > 0):
-            b, gb, fb, yb, out_b, have_b = mth, gm, gm.copy(), ym, out_m, True
+            b, gb, fb, yb, have_b = mth, gm, gm.copy(), ym, True
             if last == 1:
                 fa = 0.5 * fa
             last = 1
@@ -135,11 +144,8 @@ def locate(t0, y0, K, h, g0, g1, cand, tol, P, D, PD):
             last = -1
     if not have_b:
         yb = dense(y0, K, h, b, PD)
-        out_b = evaluate(t0 + b * h, yb, P, D)
-        n_eval += 1
-        for q in range(nc):
-            gb[q] = out_b[7][cand[q]]
-    return b, yb, out_b, gb > 0, n_eval
+    out_b = evaluate(t0 + b * h, yb, P, D)
+    return b, yb, out_b, out_b[7][cand] > 0, n_eval + 1
 
 
 @njit(cache=True)
@@ -162,3 +168,20 @@ def flip_thetas(y0r, Q, h, fa, theta_end, nj):
             else:
                 b[q] = m
     return 0.5 * (a + b)
+
+
+@njit(cache=True)
+def track_peaks(t, S, d, side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke):
+    """Largest compression and tension of every connection with their times, and the largest gear
+    travel (``ConnectionSet.gear_stroke``), updated in place from one sample."""
+    for j in range(S.size):
+        if S[j] > peak_c[j]:
+            peak_c[j], t_c[j] = S[j], t
+        if -S[j] > peak_t[j]:
+            peak_t[j], t_t[j] = -S[j], t
+        s = side[j]
+        if s != 0:
+            off = off_c[j] if s > 0 else -off_t[j]
+            u = max(s * (d[j] - off), 0.0)
+            if u > stroke[j]:
+                stroke[j] = u
