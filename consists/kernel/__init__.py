@@ -51,7 +51,8 @@ class CompiledSystem:
             n = conns.groups[key].elem.n
             self.ranges[key] = (start, start + n)
             start += n
-        self.z = np.zeros((start, 4))
+        width = max([4] + [g.elem.n_state for g in conns.groups.values()])
+        self.z = np.zeros((start, width))
         self.brakes = next((fe for fe in system.external if type(fe).__name__ == "PneumaticBrakes"), None)
         self._synced = None
         self.sync()

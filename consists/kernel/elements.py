@@ -12,20 +12,19 @@ from numba import njit
 
 NEVER = -1.0  # buffers.base.NEVER
 FRICTION_REAL, SPRING, FRICTION_THEORETICAL = 1, 2, 3
+TREE = 20  # a crash element: a tree of parts, consists.kernel.composites
 LOADING, UNLOADING, TRANSITION, SOLID, BLEND = 0, 1, 2, 3, 4  # buffers.friction_real
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def table(tx, ty, start, length, u):
-    """Piecewise-linear curve, continued with its first/last segment (``buffers.curves.Tables``)."""
+    """Piecewise-linear curve, continued with its first/last segment (``buffers.curves.Tables``).
+    ``ty`` holds the forces at the points and, shifted by ``length``, the segment slopes."""
     last = length - 2
     k = 0
     while k < last and tx[start + k + 1] <= u:
         k += 1
-    x0 = tx[start + k]
-    dx = tx[start + k + 1] - x0
-    slope = (ty[start + k + 1] - ty[start + k]) / dx if dx > 0 else 0.0
-    return ty[start + k] + slope * (u - x0)
+    return ty[start + k] + ty[start + length + k] * (u - tx[start + k])
 
 
 @njit(cache=True)
@@ -42,13 +41,13 @@ def interp(tx, ty, start, length, u):
     return ty[k] + (u - tx[k]) * (ty[k + 1] - ty[k]) / (tx[k + 1] - tx[k])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def smoothstep(s):
     s = min(max(s, 0.0), 1.0)
     return s * s * (3.0 - 2.0 * s)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def friction_real(i, u, w, z, pf, ik, tx, ty, g, go, active):
     """Force of instance ``i`` (before the wrapper's ``max(., 0)``); its 3 guards into ``g[go:go+3]``."""
     T, K, ks = pf[i, 0], pf[i, 1], pf[i, 2]
@@ -91,11 +90,14 @@ def friction_real(i, u, w, z, pf, ik, tx, ty, g, go, active):
     return f
 
 
-@njit(cache=True)
-def spring(i, u, w, z, pf, g, go, active):
-    """``F = F0 + k u`` with its preload ramp and solid stop (``buffers/spring.py``); 1 guard."""
-    k, f0, c, T, ks, u_pre, f_travel = pf[i, 0], pf[i, 1], pf[i, 2], pf[i, 3], pf[i, 4], pf[i, 5], pf[i, 6]
-    solid = z[i, 0] == 1
+@njit(cache=True, inline="always")
+def spring(pf, i, o, z, zo, u, w, g, go, active):
+    """``F = F0 + k u`` with its preload ramp and solid stop (``buffers/spring.py``); 1 guard. Parameters
+    in the block ``pf[i, o:o+8]`` (kind, k, F0, c, travel, k_solid, end of the ramp, force at the travel),
+    mode in ``z[i, zo]``."""
+    k, f0, c, T = pf[i, o + 1], pf[i, o + 2], pf[i, o + 3], pf[i, o + 4]
+    ks, u_pre, f_travel = pf[i, o + 5], pf[i, o + 6], pf[i, o + 7]
+    solid = z[i, zo] == 1
     if solid:
         f_el = f_travel + ks * max(u - T, 0.0)
     elif u < u_pre:
@@ -113,7 +115,7 @@ FT_LOADING, FT_UNLOADING, FT_LOCKED, FT_SOLID = 0, 1, 2, 3  # buffers.friction_t
 W_EPS_MPS = 1e-9  # buffers.friction_theoretical.W_EPS_MPS
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def friction_theoretical(i, u, w, z, pf, g, go, active):
     """Loading ``kL u``, unloading ``kU u``, locked between (``buffers/friction_theoretical.py``); 2 guards.
     The locked mode's guards need the constraint force: :func:`friction_theoretical_locked`."""
@@ -136,7 +138,7 @@ def friction_theoretical(i, u, w, z, pf, g, go, active):
     return f
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def friction_theoretical_bounds(i, u, pf):
     """Admissible force interval of a locked gear: between the unloading and the loading line."""
     return pf[i, 1] * u, pf[i, 0] * min(u, pf[i, 2])

@@ -26,7 +26,13 @@ from consists.forces.grade import GradeForce
 from consists.forces.pneumatic import PneumaticBrakes
 from consists.forces.resistance import RunningResistance
 
-from .elements import FRICTION_REAL, FRICTION_THEORETICAL, SPRING
+from crash.anticlimber import Anticlimber
+from crash.coupler_stack import CouplerStack
+from crash.crumple_zone import CrumpleZone
+from crash.parallel import Parallel
+
+from .composites import ANTICLIMBER, COUPLER_STACK, CRUMPLE_ZONE, EMPTY, PARALLEL
+from .elements import FRICTION_REAL, FRICTION_THEORETICAL, SPRING, TREE
 
 _EXT_KINDS = (RunningResistance, PneumaticBrakes, GradeForce, CurveResistance)
 
@@ -36,11 +42,12 @@ class _Tables:
         self.x: list[float] = []
         self.y: list[float] = []
 
-    def add(self, x, y) -> tuple[int, int]:
-        x, y = np.asarray(x, float), np.asarray(y, float)
+    def add(self, x, y, slope) -> tuple[int, int]:
+        """A curve's points, then (in ``y``) its segment slopes: ``Tables.slope``, the same numbers."""
+        x, y, slope = np.asarray(x, float), np.asarray(y, float), np.asarray(slope, float)
         start = len(self.x)
-        self.x.extend(x.tolist())
-        self.y.extend(y.tolist())
+        self.x.extend(x.tolist() + [0.0] * len(x))
+        self.y.extend(y.tolist() + slope.tolist() + [0.0] * (len(x) - len(slope)))
         return start, len(x)
 
 
@@ -50,15 +57,19 @@ def _friction_real(e: FrictionReal, tabs: _Tables):
     for i in range(e.n):
         mL = e.FL.last[i] + 2
         mU = e.FU.last[i] + 2
-        ik[i, 0:2] = tabs.add(e.FL.x[i, :mL], e.FL.y[i, :mL])
-        ik[i, 2:4] = tabs.add(e.FU.x[i, :mU], e.FU.y[i, :mU])
+        ik[i, 0:2] = tabs.add(e.FL.x[i, :mL], e.FL.y[i, :mL], e.FL.slope[i, : mL - 1])
+        ik[i, 2:4] = tabs.add(e.FU.x[i, :mU], e.FU.y[i, :mU], e.FU.slope[i, : mU - 1])
     pf[:, 0], pf[:, 1], pf[:, 2], pf[:, 3] = e.T, e.K, e.ks, e.blend.astype(float)
     pf[:, 4], pf[:, 5], pf[:, 6], pf[:, 7], pf[:, 8] = e.vl, e.vu, e.c, e.gain, e.vref
     return FRICTION_REAL, pf, ik
 
 
+def spring_block(e: Spring, i: int) -> list[float]:
+    return [float(SPRING), e.k[i], e.f0[i], e.c[i], e.travel[i], e.ks[i], e.u_pre[i], e.f_travel[i]]
+
+
 def _spring(e: Spring, tabs: _Tables):
-    pf = np.stack([e.k, e.f0, e.c, e.travel, e.ks, e.u_pre, e.f_travel], axis=1)
+    pf = np.array([spring_block(e, i) for i in range(e.n)])
     return SPRING, pf, np.zeros((e.n, 4), dtype=np.int64)
 
 
@@ -67,7 +78,66 @@ def _friction_theoretical(e: FrictionTheoretical, tabs: _Tables):
     return FRICTION_THEORETICAL, pf, np.zeros((e.n, 4), dtype=np.int64)
 
 
-_ELEMENTS = {FrictionReal: _friction_real, Spring: _spring, FrictionTheoretical: _friction_theoretical}
+# --- crash composites: one parameter block per part (layouts in consists.kernel.composites) ----------
+def _leaf_block(e, l: int, tabs: _Tables):
+    if type(e) is Spring:
+        return spring_block(e, l)
+    if type(e) is CouplerStack:
+        x_fp = e._x(e.fp, np.zeros(e.n, dtype=bool))
+        knots = [float(a[l]) for a in e._knots[0]] + [float(a[l]) for a in e._knots[1]]
+        return [float(COUPLER_STACK), e.cg[l], e.cgs[l], e.fgb[l], e.ct[l], e.cts[l], e.fp[l], e.smax[l], e.fs[l],
+                float(e.has_gear[l]), x_fp[l], *knots]
+    if type(e) is CrumpleZone:
+        start, n = tabs.add(e.S[l], e.F[l], e.slope[l])
+        return [float(CRUMPLE_ZONE), float(start), float(n), e.s1[l], e.s_end[l], e.ku[l], e.kus[l]]
+    return None
+
+
+def _slot_block(slot, i: int, tabs: _Tables, nested: bool):
+    if not slot.present[i]:
+        return [float(EMPTY)]
+    e, _ = slot.fams[slot.fam_of[i]]
+    return _part_block(e, int(slot.local_of[i]), tabs, nested)
+
+
+def _part_block(e, l: int, tabs: _Tables, nested: bool = False):
+    if type(e) is Anticlimber and not nested:
+        sub = _slot_block(e.sub, l, tabs, nested=True)
+        return None if sub is None else [float(ANTICLIMBER), e.gap[l], float(e.sub.n_guards), *sub]
+    return _leaf_block(e, l, tabs)
+
+
+def _tree_block(e, i: int, tabs: _Tables):
+    if type(e) is not Parallel:
+        return _part_block(e, i, tabs)
+    head = [float(PARALLEL), float(len(e.slots))]
+    blocks: list[float] = []
+    at = 2 + 3 * len(e.slots)
+    for k, slot in enumerate(e.slots):
+        b = _slot_block(slot, i, tabs, nested=False)
+        if b is None:
+            return None
+        head += [float(at + len(blocks)), float(e.cols[k].start), float(e.gcols[k].start)]
+        blocks += b
+    return head + blocks
+
+
+def _crash(e, tabs: _Tables):
+    if e.n_guards > 64:  # the buffer of consists.kernel.rhs.guard_values
+        return None
+    rows = [_tree_block(e, i, tabs) for i in range(e.n)]
+    if any(r is None for r in rows):
+        return None
+    pf = np.zeros((e.n, max(len(r) for r in rows)))
+    for i, r in enumerate(rows):
+        pf[i, : len(r)] = r
+    ik = np.zeros((e.n, 4), dtype=np.int64)
+    ik[:, 0] = e.n_guards
+    return TREE, pf, ik
+
+
+_ELEMENTS = {FrictionReal: _friction_real, Spring: _spring, FrictionTheoretical: _friction_theoretical,
+             CouplerStack: _crash, CrumpleZone: _crash, Anticlimber: _crash, Parallel: _crash}
 
 
 def lower(system):
@@ -80,9 +150,10 @@ def lower(system):
         fn = _ELEMENTS.get(type(g.elem))
         if fn is None:
             return None, f"element model {key!r} has no compiled kernel"
-        if g.elem.n_state > 4:
-            return None, f"element model {key!r}: more state columns than the kernel keeps"
-        kind, pf, tab = fn(g.elem, tabs)
+        lowered = fn(g.elem, tabs)
+        if lowered is None:
+            return None, f"element model {key!r} has a part without a compiled kernel (or one that can lock)"
+        kind, pf, tab = lowered
         ik = np.zeros((g.elem.n, 8), dtype=np.int64)
         ik[:, 0] = kind
         ik[:, 1] = g.conn
@@ -154,6 +225,18 @@ def lower(system):
     gr = profile(2, "mg", "grade")
     cu = profile(3, "mgk", "curvature")
     x0d = (system.x0[system.rear] - system.x0[system.front]).astype(float)
+    buff_inst = np.full(m, -1, dtype=np.int64)  # the instance serving each side of each connection
+    draft_inst = np.full(m, -1, dtype=np.int64)
+    first = {}
+    start = 0
+    for key in conns._keys:
+        first[key] = start
+        start += conns.groups[key].elem.n
+    for j in range(m):
+        if conns.buff_ref[j] is not None:
+            buff_inst[j] = first[conns.buff_ref[j][0]] + conns.buff_ref[j][1]
+        if conns.draft_ref[j] is not None:
+            draft_inst[j] = first[conns.draft_ref[j][0]] + conns.draft_ref[j][1]
     gmap = np.zeros((conns.n_guards, 2), dtype=np.int64)  # flat guard -> (instance or -1: wrapper, column)
     gmap[: 2 * m, 0] = -1
     gmap[: 2 * m, 1] = np.tile([0, 1], m)
@@ -167,5 +250,5 @@ def lower(system):
     P = (n, m, system.ny, conns.n_guards, ik, pf, tx, ty, system.front.astype(np.int64),
          system.rear.astype(np.int64), x0d, conns.scale.astype(float), conns.off_c.astype(float),
          conns.has_buff.copy(), system.minv.astype(float), ext_pos, res, br_body, br_par, br_mu,
-         np.array(mu_x), np.array(mu_y), ra, rd, rT, *gr, *cu, gmap)
+         np.array(mu_x), np.array(mu_y), ra, rd, rT, *gr, *cu, gmap, buff_inst, draft_inst)
     return P, ""

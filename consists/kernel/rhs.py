@@ -13,7 +13,8 @@ from numba import njit
 
 from consists.forces.common import V_REG_MPS
 
-from .elements import (FRICTION_REAL, FRICTION_THEORETICAL, FT_LOCKED, NEVER, SPRING, friction_real,
+from .composites import tree_force, tree_guards, tree_rest
+from .elements import (FRICTION_REAL, FRICTION_THEORETICAL, FT_LOCKED, NEVER, SPRING, TREE, friction_real,
                        friction_theoretical, friction_theoretical_bounds, interp, spring)
 
 OPEN = 0
@@ -40,9 +41,10 @@ def evaluate(t, y, P, D):
     the last three per connection, the five before per element instance."""
     (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
-     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap) = P
+     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst) = P
     z, side, off_t, has_draft, held, bdir, R, Bs, inv = D
     ni = ik.shape[0]
+    scratch = np.empty(4)
     x = y[:n]
     v = y[n:2 * n]
     d = np.empty(m)
@@ -59,6 +61,9 @@ def evaluate(t, y, P, D):
     sg = np.zeros(ni, dtype=np.int64)
     act = np.zeros(ni, dtype=np.bool_)
     u_act = np.zeros(m)
+    rest_act = np.zeros(m)
+    rest_b = np.zeros(m)
+    rest_d = np.zeros(m)
     rigid = np.zeros(m, dtype=np.bool_)
     lo = np.full(m, -np.inf)
     hi = np.full(m, np.inf)
@@ -68,17 +73,26 @@ def evaluate(t, y, P, D):
         s = side[j]
         a_ = s != OPEN and (role == 0 or role == s)
         off = off_c[j] if s > 0 else -off_t[j]
+        kind = ik[i, 0]
+        rest = tree_rest(pf, i, z) if kind == TREE else 0.0
         if a_:
             u = s / scale[j] * (d[j] - off)
             w = s / scale[j] * dd[j]
+            rest_act[j] = rest
         else:
-            u = 0.0  # rest stroke: 0 for every lowered family
+            u = rest
             w = 0.0
-        kind = ik[i, 0]
-        if kind == FRICTION_REAL:
+        if role >= 0:
+            rest_b[j] = rest
+        if role <= 0:
+            rest_d[j] = rest
+        if kind == TREE:
+            f = max(tree_force(pf, i, z, u, w, tx, ty, scratch), 0.0)
+            tree_guards(pf, i, z, u, w, f, g, ik[i, 3], ik[i, 4], a_, tx, ty, scratch)
+        elif kind == FRICTION_REAL:
             f = friction_real(i, u, w, z, pf, ik, tx, ty, g, ik[i, 3], a_)
         elif kind == SPRING:
-            f = spring(i, u, w, z, pf, g, ik[i, 3], a_)
+            f = spring(pf, i, 0, z, 0, u, w, g, ik[i, 3], a_)
         else:  # FRICTION_THEORETICAL
             f = friction_theoretical(i, u, w, z, pf, g, ik[i, 3], a_)
             if a_ and z[i, 0] == FT_LOCKED:
@@ -94,10 +108,10 @@ def evaluate(t, y, P, D):
                 S[j] = s * f
     for j in range(m):  # the wrapper's guards: slack closing (buff, draft) or opening
         if side[j] == OPEN:
-            g[2 * j] = d[j] - off_c[j] if has_buff[j] else NEVER
-            g[2 * j + 1] = -d[j] - off_t[j] if has_draft[j] else NEVER
+            g[2 * j] = d[j] - off_c[j] - scale[j] * rest_b[j] if has_buff[j] else NEVER
+            g[2 * j + 1] = -d[j] - off_t[j] - scale[j] * rest_d[j] if has_draft[j] else NEVER
         else:
-            g[2 * j] = -u_act[j]
+            g[2 * j] = rest_act[j] - u_act[j]
             g[2 * j + 1] = NEVER
     # external forces, each with its power for the energy account
     k_ext = ext_pos.size
@@ -192,7 +206,7 @@ def _element(kind, i, u, w, z, pf, ik, tx, ty, g, go, active):
     if kind == FRICTION_REAL:
         return friction_real(i, u, w, z, pf, ik, tx, ty, g, go, active)
     if kind == SPRING:
-        return spring(i, u, w, z, pf, g, go, active)
+        return spring(pf, i, 0, z, 0, u, w, g, go, active)
     return friction_theoretical(i, u, w, z, pf, g, go, active)
 
 
@@ -203,10 +217,11 @@ def guard_values(y, cand, P, D):
     arithmetic as :func:`evaluate`, so the values are those the full evaluation would give."""
     (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
-     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap) = P
+     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst) = P
     z, side, off_t, has_draft, held, bdir, R, Bs, inv = D
     out = np.empty(cand.size)
     scratch = np.empty(4)
+    gbuf = np.empty(64)
     for q in range(cand.size):
         flat = cand[q]
         if flat >= n_conn_guards:  # a brake: sliding -v dir is local, held needs the reaction
@@ -222,11 +237,15 @@ def guard_values(y, cand, P, D):
         if i < 0:  # the wrapper's slack guards
             if s == OPEN:
                 if c == 0:
-                    out[q] = d - off_c[j] if has_buff[j] else NEVER
+                    out[q] = d - off_c[j] - scale[j] * _rest(buff_inst[j], ik, pf, z) if has_buff[j] else NEVER
                 else:
-                    out[q] = -d - off_t[j] if has_draft[j] else NEVER
+                    out[q] = -d - off_t[j] - scale[j] * _rest(draft_inst[j], ik, pf, z) if has_draft[j] else NEVER
+            elif c == 0:
+                ia = buff_inst[j] if s > 0 else draft_inst[j]
+                u = s / scale[j] * (d - (off_c[j] if s > 0 else -off_t[j]))
+                out[q] = _rest(ia, ik, pf, z) - u
             else:
-                out[q] = -(s / scale[j] * (d - (off_c[j] if s > 0 else -off_t[j]))) if c == 0 else NEVER
+                out[q] = NEVER
             continue
         role = ik[i, 2]
         a_ = s != OPEN and (role == 0 or role == s)
@@ -239,6 +258,19 @@ def guard_values(y, cand, P, D):
         off = off_c[j] if s > 0 else -off_t[j]
         u = s / scale[j] * (d - off)
         w = s / scale[j] * (y[n + rear[j]] - y[n + front[j]])
-        _element(kind, i, u, w, z, pf, ik, tx, ty, scratch, 0, a_)
-        out[q] = scratch[c]
+        if kind == TREE:
+            f = max(tree_force(pf, i, z, u, w, tx, ty, scratch), 0.0)
+            tree_guards(pf, i, z, u, w, f, gbuf, 0, ik[i, 4], a_, tx, ty, scratch)
+            out[q] = gbuf[c]
+        else:
+            _element(kind, i, u, w, z, pf, ik, tx, ty, scratch, 0, a_)
+            out[q] = scratch[c]
     return out, True
+
+
+@njit(cache=True)
+def _rest(i, ik, pf, z):
+    """Rest stroke of instance ``i`` (0 when absent or for a family without a permanent set)."""
+    if i < 0 or ik[i, 0] != TREE:
+        return 0.0
+    return tree_rest(pf, i, z)

@@ -190,12 +190,92 @@ def test_the_hilly_case_has_every_lowered_external_force():
 
 
 def test_auto_falls_back_and_compiled_refuses_with_the_path():
-    doc = example("en15227_s1_identical_units.toml", 0.05)
+    doc = example("en15227_s2_80t_wagon.toml", 0.05)  # unlike gears in series: no compiled twin
     sc = validate(doc)
     result, system, _ = simulate(sc, "")
-    assert result.kernel.startswith("reference: element model")
+    assert result.kernel.startswith("reference: element model 'series'")
     doc["solver"]["kernel"] = "compiled"
     with pytest.raises(ScenarioError) as exc:
         simulate(validate(doc), "")
     path, msg = exc.value.problems[0]
     assert path == "solver.kernel" and "no compiled kernel" in msg
+
+
+CRASH_KINDS = {"tube_crush_start", "tube_crush_stop", "tube_exhausted", "shear_off", "free_motion", "gear_bottoming",
+               "anticlimber_contact", "crumple_crush_start", "crumple_unload", "crumple_reload", "coupling"}
+
+
+def test_crash_preset_equals_the_reference():
+    """EN 15227 scenario 1 (parallel paths of coupler stacks and anticlimbers over crumple zones): the
+    same peaks, the same crash events at the same times, the same energy budget. (The slack events of
+    the couplings that start exactly closed may differ: both guards start at zero and round-off
+    decides which side engages first.)"""
+    k, r = _both(example("en15227_s1_identical_units.toml"))
+    assert k["solver"]["kernel"] == "compiled"
+    peak = max(max(c["max_compression_N"], c["max_tension_N"]) for c in r["connections"])
+    for ck, cr in zip(k["connections"], r["connections"]):
+        for f in ("max_compression_N", "max_tension_N"):
+            assert abs(ck[f] - cr[f]) <= 1e-5 * peak, (ck["name"], f, ck[f], cr[f])
+
+    def crash_events(s):
+        return sorted((round(e["t_s"], 6), e["element"], e["kind"]) for e in s["events"] if e["kind"] in CRASH_KINDS)
+
+    ek, er = crash_events(k), crash_events(r)
+    assert [e[1:] for e in ek] == [e[1:] for e in er]
+    assert max(abs(a[0] - b[0]) for a, b in zip(ek, er)) <= 2e-6
+    ke0 = r["energy"]["initial_kinetic_J"]
+    for key in ("dissipated_J", "stored_J", "final_kinetic_J"):
+        assert abs(k["energy"][key] - r["energy"][key]) <= 1e-6 * ke0, key
+
+
+class _CompareEvery:
+    """A recorder that, at every n-th sample of a compiled run, evaluates the same state on both paths."""
+
+    def __init__(self, system, every=5):
+        self.sys, self.every, self.k, self.checked, self.worst = system, every, 0, 0, 0.0
+
+    def start(self, meta):
+        pass
+
+    def event(self, e):
+        pass
+
+    def finish(self, status, reason=""):
+        pass
+
+    def sample(self, smp):
+        self.k += 1
+        if self.k % self.every:
+            return
+        s = self.sys
+        y = np.concatenate([smp.x, smp.v, np.zeros(s.ny - 2 * s.n)])
+        kern = s.kernel
+        dy_k, ak = kern.evaluate(smp.t, y)
+        s.kernel = None
+        try:
+            dy_r, ar = s.evaluate(smp.t, y)
+            g_r = s.guards(ar)
+        finally:
+            s.kernel = kern
+        sc = np.maximum(np.abs(dy_r), 1.0)
+        gs = np.maximum(np.abs(g_r), 1.0)
+        self.worst = max(self.worst, float(np.max(np.abs(dy_k - dy_r) / sc)), float(np.max(np.abs(ak.g - g_r) / gs)))
+        np.testing.assert_array_equal(ak.rigid, ar.rigid)
+        self.checked += 1
+
+
+@pytest.mark.parametrize("name", ["en15227_s1_identical_units.toml", "shunting_impact.toml"])
+def test_every_visited_state_evaluates_alike(name):
+    """Along a whole compiled run, the evaluations (derivatives and every guard) in the states visited,
+    modes included, equal the reference's to round-off."""
+    from consists.integrator import Integrator
+    from consists.run import solver_options
+
+    sc = validate(example(name))
+    system, _ = build(sc)
+    assert attach(system, "compiled") == "compiled"
+    rec = _CompareEvery(system)
+    result = Integrator(system, solver_options(sc), rec).run(sc.run.t_end_s)
+    assert result.status == "complete"
+    assert rec.checked > 50
+    assert rec.worst < 1e-9
