@@ -53,10 +53,13 @@ def pb2_doc(quick: bool) -> dict:
 
 
 # --- measurement helpers -----------------------------------------------------------------------------
-def _run(doc: dict, rtol_factor: float = 1.0, recorder=None):
+def _run(doc: dict, rtol_factor: float = 1.0, recorder=None, kernel: str | None = None):
     from consists.run import simulate
     from consists.scenario import validate
 
+    if kernel is not None:
+        doc = copy.deepcopy(doc)
+        doc.setdefault("solver", {})["kernel"] = kernel
     sc = validate(doc)
     t0 = time.perf_counter()
     result, system, _ = simulate(sc, json.dumps(doc), recorder, rtol_factor=rtol_factor)
@@ -89,7 +92,8 @@ def _rss_mb() -> float:
 
 class _EagerModel:
     """The same train model as a plain ODE right-hand side for ``scipy.integrate.solve_ivp``: no event
-    location, modes switched eagerly inside the right-hand side when a guard is found positive."""
+    location, modes switched eagerly inside the right-hand side when a guard is found positive. The
+    evaluation is the engine's own (numpy reference, or compiled when the system has its kernel)."""
 
     def __init__(self, system):
         self.sys = system
@@ -105,15 +109,18 @@ class _EagerModel:
         return dy
 
 
-def baseline_solve_ivp(doc: dict, t_end: float) -> float:
-    """Wall time of RK45 (scipy) on the same model over ``t_end`` s."""
+def baseline_solve_ivp(doc: dict, t_end: float, compiled: bool = False) -> float:
+    """Wall time of RK45 (scipy) on the same model over ``t_end`` s, with the numpy reference evaluation
+    or (``compiled``) the compiled one."""
     from scipy.integrate import solve_ivp
 
     from consists.builder import build
+    from consists.kernel import attach
     from consists.scenario import validate
 
     sc = validate(doc)
     system, _ = build(sc)
+    attach(system, "compiled" if compiled else "reference")
     y0 = system.initial_y()
     fun = _EagerModel(system)
     t0 = time.perf_counter()
@@ -125,23 +132,37 @@ def baseline_solve_ivp(doc: dict, t_end: float) -> float:
 
 
 # --- benchmarks ----------------------------------------------------------------------------------------
+def _baselines(doc: dict, t_base: float, wall_short: float) -> dict:
+    """solve_ivp over ``t_base`` s with either evaluation, and the engine's ratios against them."""
+    out = {}
+    for tag, compiled in (("numpy", False), ("compiled", True)):
+        b = baseline_solve_ivp(doc, t_base, compiled)
+        out[f"baseline_{tag}_rhs_wall_s"] = b
+        out[f"speedup_vs_{tag}_rhs_same_interval"] = b / wall_short
+    return out
+
+
 def bench_pb1(quick: bool) -> dict:
     doc = pb1_doc(quick)
     result, system, wall = _run(doc)
+    ref, _, wall_ref = _run(doc, kernel="reference")
     t_base = 0.5 if quick else 2.0
-    base_wall = baseline_solve_ivp(doc, t_base)
     short = copy.deepcopy(doc)
     short["run"]["t_end_s"] = t_base
     _, _, wall_short = _run(short)  # the engine over the baseline's interval, for a like-for-like ratio
+    base = _baselines(doc, t_base, wall_short)
     v = system.split(result.y)[1]
     return {
-        "name": "PB1 freight braking", "vehicles": system.n, "wall_s": wall, "sim_s": result.t_end_s,
-        "rtf": result.t_end_s / wall, "baseline": f"solve_ivp RK45, no events, first {t_base} s",
-        "baseline_wall_s": base_wall,
-        "speedup_per_sim_s": (base_wall / t_base) / (wall / result.t_end_s),
-        "engine_wall_same_interval_s": wall_short, "speedup_same_interval": base_wall / wall_short,
+        "name": "PB1 freight braking", "vehicles": system.n, "kernel": result.kernel, "wall_s": wall,
+        "sim_s": result.t_end_s, "rtf": result.t_end_s / wall,
+        "reference_path_wall_s": wall_ref, "compiled_vs_reference": wall_ref / wall,
+        "reference_path_peak_change_pct": 100 * abs(_peak(ref) - _peak(result)) / _peak(ref),
+        "baseline": f"solve_ivp RK45, no events, first {t_base} s", "baseline_wall_s": base["baseline_numpy_rhs_wall_s"],
+        "speedup_per_sim_s": (base["baseline_numpy_rhs_wall_s"] / t_base) / (wall / result.t_end_s),
+        "speedup_per_sim_s_vs_compiled_rhs": (base["baseline_compiled_rhs_wall_s"] / t_base) / (wall / result.t_end_s),
+        "engine_wall_same_interval_s": wall_short, **base,
         "events": len(result.events), "steps": result.counters["steps"],
-        "max_final_speed_mps": float(np.max(np.abs(v))),
+        "evaluations": result.counters["evaluations"], "max_final_speed_mps": float(np.max(np.abs(v))),
         **_accuracy(doc, result), "peak_rss_mb": _rss_mb(),
     }
 
@@ -149,13 +170,18 @@ def bench_pb1(quick: bool) -> dict:
 def bench_pb2(quick: bool) -> dict:
     doc = pb2_doc(quick)
     result, system, wall = _run(doc)
+    ref, _, wall_ref = _run(doc, kernel="reference")
     t_base = result.t_end_s
-    base_wall = baseline_solve_ivp(doc, t_base)
+    base = _baselines(doc, t_base, wall)
     return {
-        "name": "PB2 crash (EN 15227 s1 preset)", "vehicles": system.n, "wall_s": wall, "sim_s": result.t_end_s,
-        "rtf": result.t_end_s / wall, "baseline": f"solve_ivp RK45, no events, {t_base} s",
-        "baseline_wall_s": base_wall, "speedup_per_sim_s": base_wall / wall, "events": len(result.events),
-        "steps": result.counters["steps"], **_accuracy(doc, result), "peak_rss_mb": _rss_mb(),
+        "name": "PB2 crash (EN 15227 s1 preset)", "vehicles": system.n, "kernel": result.kernel, "wall_s": wall,
+        "sim_s": result.t_end_s, "rtf": result.t_end_s / wall,
+        "reference_path_wall_s": wall_ref, "compiled_vs_reference": wall_ref / wall,
+        "reference_path_peak_change_pct": 100 * abs(_peak(ref) - _peak(result)) / _peak(ref),
+        "baseline": f"solve_ivp RK45, no events, {t_base} s", "baseline_wall_s": base["baseline_numpy_rhs_wall_s"],
+        "speedup_per_sim_s": base["baseline_numpy_rhs_wall_s"] / wall, **base, "events": len(result.events),
+        "steps": result.counters["steps"], "evaluations": result.counters["evaluations"],
+        **_accuracy(doc, result), "peak_rss_mb": _rss_mb(),
     }
 
 
@@ -197,7 +223,7 @@ def bench_pb4(quick: bool) -> dict:
         cluster = _Cluster(None, workers)  # started and warmed up outside the timing
         try:
             cluster.client.wait_for_workers(workers)
-            cluster.client.run(lambda: __import__("consists.run"))
+            cluster.client.run(lambda: __import__("consists.kernel").kernel.warm_up())
             t0 = time.perf_counter()
             table = run_sweep(spec, client=cluster.client)
             wall = time.perf_counter() - t0
@@ -232,7 +258,11 @@ def main(argv=None) -> int:
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
+        from consists.kernel import warm_up
+
+        load = warm_up()  # numba's cached machine code (compiled on the first run after a change)
         r = BENCHES[args.child](args.quick)
+        r["kernel_load_s"] = load
         print(json.dumps(r))
         return 0
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "

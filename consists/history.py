@@ -74,7 +74,8 @@ class HistoryRecorder:
             self._last_emitted = False
         self._last = s
         # energy of the current load cycle
-        work = np.asarray(s.stored, dtype=float) + np.asarray(s.dissipated, dtype=float)
+        work = (np.asarray(s.work_J, dtype=float) if s.work_J is not None
+                else np.asarray(s.stored, dtype=float) + np.asarray(s.dissipated, dtype=float))
         sgn = np.sign(f)
         restart = (sgn == 0) | (sgn != self._sgn)
         self._w0 = np.where(restart, work, self._w0)

@@ -6,8 +6,9 @@ crosses zero upwards), rigid connections as constraints, and a reset callback. C
 Dormand-Prince pair and its 4th-order dense output: Dormand & Prince (1980), Shampine (1986), as in
 Hairer, Norsett & Wanner, *Solving ODEs I*, §II.5.
 
-Event location is a bracketing bisection on the earliest crossing of all guards at once, to
-``event_tol_s`` (default 1e-8 s, the issue asks for better than 1e-5 s). Simultaneous events and
+Event location is a bracketing Illinois (regula falsi) iteration on the earliest crossing of all
+guards at once, to ``event_tol_s`` (default 1e-8 s, the issue asks for better than 1e-5 s). A system
+with a compiled kernel (:mod:`consists.kernel`) does the step and the location in compiled code. Simultaneous events and
 cascades (a lock that is released at once, slack that closes the instant it opens) are applied at
 the same instant until every guard is negative.
 """
@@ -19,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .recorder import Event, MultiRecorder, NullRecorder, Recorder, Sample
+from .recorder import Event, LazySample, MultiRecorder, NullRecorder, Recorder
 from .system import Aux, TrainSystem
 
 _C = np.array([0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1])
@@ -142,12 +143,20 @@ class Integrator:
             self._stroke = np.maximum(self._stroke, s.conns.gear_stroke(aux.d))
         if not self._listening:
             return
-        stored = s.conns.stored(aux.d, aux.dd)
+        d, dd, work, version = aux.d.copy(), aux.dd.copy(), W.copy(), s.conns.version
+
+        def energy():
+            if s.conns.version != version:  # read too late (only the last record of an interrupted run)
+                unknown = np.full(s.m, np.nan)
+                return unknown, unknown
+            stored = s.conns.stored(d, dd)
+            return stored, work - stored
+
         self.rec.sample(
-            Sample(
-                t=aux.t, x=x.copy(), v=v.copy(), a=aux.a.copy(), force=S.copy(), stroke=aux.d.copy(),
-                stroke_rate=aux.dd.copy(), mode=s.conns.modes(), stored=stored, dissipated=W - stored,
-                kinetic_J=s.kinetic(v), external_work_J=float(np.sum(Wext)),
+            LazySample(
+                energy, t=aux.t, x=x.copy(), v=v.copy(), a=aux.a.copy(), force=S.copy(), stroke=d,
+                stroke_rate=dd, mode=s.conns.modes(), kinetic_J=s.kinetic(v), external_work_J=float(np.sum(Wext)),
+                work_J=work,
             )
         )
 
@@ -374,6 +383,9 @@ class Integrator:
                     last_progress = time.perf_counter()
         except SimulationError as exc:
             status, reason = "incomplete", str(exc)
+            if self._listening:  # the state the run ended in (modes may have changed since the last sample)
+                _, aux = self._eval(t, y)
+                self._sample(y, aux)
         result = self._result(t, y, ke0, wall0, status, reason)
         return result
 

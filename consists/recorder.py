@@ -45,6 +45,32 @@ class Sample:
     dissipated: np.ndarray  # (m,) J, energy dissipated in each connection so far
     kinetic_J: float
     external_work_J: float  # net work done on the train by external forces so far
+    work_J: np.ndarray | None = None  # (m,) J, work done on each connection so far (stored + dissipated)
+
+
+class LazySample(Sample):
+    """A :class:`Sample` whose per-connection energies are computed on first access: the integrator makes
+    a sample at every step, and writers that decimate read the energies of a few of them only.
+
+    The energies depend on the element modes at the sample's instant, so they must be read before the
+    next event changes a mode (a decimating writer reads those of each window's first sample when it
+    receives it; the last sample of a run is taken after the last event). ``energy`` returns
+    ``(stored, dissipated)``, NaN when the modes have changed since (possible only for the last sample
+    of a run interrupted between an event and the next sample)."""
+
+    def __init__(self, energy, **fields):
+        for k, v in fields.items():
+            object.__setattr__(self, k, v)
+        object.__setattr__(self, "_energy", energy)
+        object.__setattr__(self, "_cache", None)
+
+    def _energies(self):
+        if self._cache is None:
+            object.__setattr__(self, "_cache", self._energy())
+        return self._cache
+
+    stored = property(lambda self: self._energies()[0], doc="(m,) J, recoverable elastic energy")
+    dissipated = property(lambda self: self._energies()[1], doc="(m,) J, dissipated so far")
 
 
 @dataclass(frozen=True)

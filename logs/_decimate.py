@@ -105,6 +105,7 @@ class WindowDecimator:
         self._m = m
 
     def _open(self, s: Sample, k: int) -> None:
+        s.stored, s.dissipated  # a lazy sample's energies: read now, while its element modes hold
         self._k = k
         self._regular = s
         self._n = 0

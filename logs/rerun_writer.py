@@ -38,6 +38,7 @@ from ._common import LOG_ERROR, LOG_WARNING, event_level, event_text
 from ._decimate import Window, WindowDecimator
 
 TIMELINE = "sim_time"
+_EVENT_BATCH = 1024  # events sent per batch
 ENERGY_NAMES = ["kinetic_J", "stored_J", "dissipated_J", "external_work_J", "balance_error_J"]
 
 _KIND_COLORS = {
@@ -152,6 +153,7 @@ class RerunRecorder:
         self.rec: rr.RecordingStream | None = None
         self._finished = False
         self._r = 0
+        self._ev: list[tuple[float, str, str]] = []  # events not sent yet
         self._t_last: float | None = None
         self._e0: float | None = None
 
@@ -223,8 +225,18 @@ class RerunRecorder:
     def event(self, e: Event) -> None:
         lvl = event_level(e)
         level = "ERROR" if lvl >= LOG_ERROR else "WARN" if lvl == LOG_WARNING else "INFO"
-        self.rec.set_time(TIMELINE, duration=_ns(np.array([e.t]))[0])
-        self.rec.log("events", rr.TextLog(event_text(e), level=level))
+        self._ev.append((e.t, event_text(e), level))
+        if len(self._ev) >= _EVENT_BATCH:
+            self._flush_events()
+
+    def _flush_events(self) -> None:
+        """Send the buffered events as one batch of rows (a long freight run has tens of thousands)."""
+        if not self._ev:
+            return
+        t, text, level = zip(*self._ev)
+        self.rec.send_columns("events", indexes=[rr.TimeColumn(TIMELINE, duration=_ns(np.array(t)))],
+                              columns=rr.TextLog.columns(text=list(text), level=list(level)))
+        self._ev = []
 
     def finish(self, status: str, reason: str = "") -> None:
         if self._finished:
@@ -239,6 +251,7 @@ class RerunRecorder:
                     self._add(w.sample, w)
             self._flush()
         finally:
+            self._flush_events()
             st = status if status in ("complete", "incomplete") else "incomplete"
             text = f"run {st}" + (f": {reason}" if reason else "")
             t_last = 0.0 if self._t_last is None else self._t_last

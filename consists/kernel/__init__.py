@@ -133,3 +133,26 @@ def attach(system: TrainSystem, mode: str = "auto") -> str:
         return f"reference: {why}"
     system.kernel = CompiledSystem(system, P)
     return "compiled"
+
+
+def warm_up() -> float:
+    """Load (or, on a machine without numba's cache yet, compile) the compiled functions by running a
+    tiny two-car impact on the compiled path; returns the seconds it took. Every train lowers to the
+    same argument types, so this covers every later run of the process."""
+    import time
+
+    from consists.builder import build
+    from consists.integrator import Integrator, SolverOptions
+    from consists.scenario import validate
+
+    t0 = time.perf_counter()
+    doc = {
+        "run": {"t_end_s": 0.05},
+        "vehicles": {"car": {"kind": "wagon", "mass_kg": 50e3, "length_m": 14.0, "gear": "aar-standard-friction"}},
+        "consists": [{"name": "a", "vehicles": ["car"]}, {"name": "b", "vehicles": ["car"], "speed_kmh": 5.0, "gap_m": 0.01}],
+        "forces": {"resistance": {"car": {"A_N": 500.0, "B_N_per_mps": 10.0, "C_N_per_mps2": 1.0}}},
+    }
+    system, _ = build(validate(doc))
+    attach(system, "compiled")
+    Integrator(system, SolverOptions()).run(doc["run"]["t_end_s"])
+    return time.perf_counter() - t0
