@@ -24,6 +24,8 @@ _EPS = 1e-9
 class HistoryRecorder:
     """Keeps decimated per-connection histories in memory (implements :class:`Recorder`)."""
 
+    reads_energies_on_receipt = True  # lazy per-connection energies are fine (consists.recorder.LazySample)
+
     def __init__(self, output_rate_hz: float | None = None, max_windows: int = 200_000):
         self.rate = output_rate_hz
         self.max_windows = max_windows

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .recorder import Event, LazySample, MultiRecorder, NullRecorder, Recorder
+from .recorder import Event, LazySample, MultiRecorder, NullRecorder, Recorder, Sample
 from .system import Aux, TrainSystem
 
 _C = np.array([0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1])
@@ -101,6 +101,7 @@ class Integrator:
         self._listening = not (isinstance(self.rec, NullRecorder)
                                or (isinstance(self.rec, MultiRecorder) and not self.rec.recorders))
         self.progress = progress
+        self._lazy = bool(getattr(self.rec, "reads_energies_on_receipt", False))
         n = system.n
         self.sc = np.concatenate(
             [np.full(n, self.opt.rtol * self.opt.stroke_scale_m), np.full(n, self.opt.rtol * self.opt.speed_scale_mps)]
@@ -152,13 +153,13 @@ class Integrator:
             stored = s.conns.stored(d, dd)
             return stored, work - stored
 
-        self.rec.sample(
-            LazySample(
-                energy, t=aux.t, x=x.copy(), v=v.copy(), a=aux.a.copy(), force=S.copy(), stroke=d,
-                stroke_rate=dd, mode=s.conns.modes(), kinetic_J=s.kinetic(v), external_work_J=float(np.sum(Wext)),
-                work_J=work,
-            )
-        )
+        fields = dict(t=aux.t, x=x.copy(), v=v.copy(), a=aux.a.copy(), force=S.copy(), stroke=d, stroke_rate=dd,
+                      mode=s.conns.modes(), kinetic_J=s.kinetic(v), external_work_J=float(np.sum(Wext)), work_J=work)
+        if self._lazy:
+            self.rec.sample(LazySample(energy, **fields))
+        else:
+            stored, dissipated = energy()
+            self.rec.sample(Sample(stored=stored, dissipated=dissipated, **fields))
 
     def _event(self, t, j, kind, aux: Aux, name=None):
         vals = {"force_N": float(aux.S[j]), "stroke_m": float(aux.d[j]), "stroke_rate_mps": float(aux.dd[j])} if j >= 0 else {}

@@ -52,6 +52,9 @@ class LazySample(Sample):
     """A :class:`Sample` whose per-connection energies are computed on first access: the integrator makes
     a sample at every step, and writers that decimate read the energies of a few of them only.
 
+    The integrator sends these only to a recorder that says ``reads_energies_on_receipt = True`` (the
+    MCAP and Rerun writers, the report history); any other recorder gets plain samples.
+
     The energies depend on the element modes at the sample's instant, so they must be read before the
     next event changes a mode (a decimating writer reads those of each window's first sample when it
     receives it; the last sample of a run is taken after the last event). ``energy`` returns
@@ -117,6 +120,10 @@ class NullRecorder:
 
 class MultiRecorder:
     """Fan one run out to several recorders."""
+
+    @property
+    def reads_energies_on_receipt(self) -> bool:
+        return all(getattr(r, "reads_energies_on_receipt", False) for r in self.recorders)
 
     def __init__(self, recorders: Sequence[Recorder]):
         self.recorders = list(recorders)

@@ -204,6 +204,8 @@ class McapRecorder:
         so a slow run that gets killed loses at most that much output. ``None`` disables it.
     """
 
+    reads_energies_on_receipt = True  # lazy per-connection energies are fine (consists.recorder.LazySample)
+
     def __init__(
         self,
         path: str | os.PathLike,

@@ -130,6 +130,8 @@ class RerunRecorder:
         Drawn height of the body boxes.
     """
 
+    reads_energies_on_receipt = True  # lazy per-connection energies are fine (consists.recorder.LazySample)
+
     def __init__(
         self,
         path: str | os.PathLike,
