@@ -248,13 +248,16 @@ class ConnectionSet:
 
     def modes(self) -> np.ndarray:
         """Per connection: 0 when the slack is open, else side * (1 + element mode code)."""
+        if getattr(self, "_modes_version", None) == self.version:
+            return self._modes.copy()  # modes change only at events
         out = np.zeros(self.m, dtype=int)
         for key in self._keys:
             g = self.groups[key]
             sgn = self.side[g.conn]
             active = (sgn != OPEN) & ((g.role == 0) | (g.role == sgn))
             out[g.conn[active]] = sgn[active] * (1 + g.z[active, 0].astype(int))
-        return out
+        self._modes, self._modes_version = out, self.version
+        return out.copy()
 
     def linear_stiffness(self) -> np.ndarray:
         """Per connection stiffness (N/m) of linear elements in series, for K = T^T k T."""

@@ -375,6 +375,7 @@ class Integrator:
                         for fe in s.external:
                             if any(abs(ts - t) < 1e-12 for ts in fe.schedule_s):
                                 self._event(t, -1, fe.on_schedule(t), aux, name=fe.name)
+                                s.state_version += 1  # its input changed (a compiled kernel re-reads it)
                         dy, aux, g = self._settle(t, y)
                     self._sample(y, aux)
                 self.n_steps += 1

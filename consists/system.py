@@ -239,8 +239,10 @@ class TrainSystem:
 
     # --- energy -------------------------------------------------------------------------------
     def kinetic(self, v: np.ndarray) -> float:
-        finite = ~self.fixed
-        return float(0.5 * np.sum(self.m_inertial[finite] * v[finite] ** 2))
+        m = getattr(self, "_m_finite", None)
+        if m is None:
+            m = self._m_finite = np.where(self.fixed, 0.0, self.m_inertial)  # fixed bodies do not move
+        return float(0.5 * np.dot(m, v * v))
 
     def momentum(self, v: np.ndarray) -> float:
         finite = ~self.fixed

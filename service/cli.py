@@ -7,6 +7,11 @@ import os
 import sys
 from pathlib import Path
 
+# One core per run: the engine's matrices are small, and OpenBLAS's spinning worker threads would only
+# compete with the run (and with the Rerun writer's thread) for the core. Set before numpy loads;
+# inherited by the service's worker processes and Dask workers.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 
 def _load(path: str):
     from consists.scenario import ScenarioError, load_file

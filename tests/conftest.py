@@ -30,6 +30,14 @@ class ListRecorder:
         return np.array([getattr(s, name) for s in self.samples])
 
 
+def pytest_sessionstart(session):
+    """Compile (first run after a change) or load the numba kernel once, before any test: worker and
+    server processes started by tests then find it in numba's cache instead of compiling in parallel."""
+    from consists.kernel import warm_up
+
+    warm_up()
+
+
 def run_doc(doc: dict, rtol_factor: float = 1.0):
     """Validate and run a scenario dict; return (summary, recorder)."""
     sc = validate(doc)

@@ -13,7 +13,7 @@ import numpy as np
 
 from consists.system import Aux, TrainSystem
 
-from .lower import lower
+from .lower import lower, schedule_segments
 from .rhs import evaluate as _evaluate
 from .solver import A, B, C, E, PD, dense, flip_thetas, locate, step, track_peaks
 
@@ -53,7 +53,9 @@ class CompiledSystem:
             start += n
         width = max([4] + [g.elem.n_state for g in conns.groups.values()])
         self.z = np.zeros((start, width))
-        self.brakes = next((fe for fe in system.external if type(fe).__name__ == "PneumaticBrakes"), None)
+        kinds = {type(fe).__name__: fe for fe in system.external}
+        self.brakes = kinds.get("PneumaticBrakes")
+        self.traction, self.dynamic_brake = kinds.get("Traction"), kinds.get("DynamicBrake")
         self._synced = None
         self.sync()
 
@@ -81,8 +83,10 @@ class CompiledSystem:
         R, Bs, inv = np.zeros(0, dtype=np.int64), np.flatnonzero(self.stuck), np.zeros((0, 0))
         if rigid.any():
             R, Bs, _, inv = s._rigid_solver(rigid, self.stuck)
+        segs = [schedule_segments(fe.schedules) if fe is not None else np.zeros((0, 3))
+                for fe in (self.traction, self.dynamic_brake)]
         self.D = (self.z, c.side.astype(np.int64), c.off_t.astype(float), c.has_draft.copy(), held, bdir,
-                  R.astype(np.int64), Bs.astype(np.int64), np.ascontiguousarray(inv, dtype=float))
+                  R.astype(np.int64), Bs.astype(np.int64), np.ascontiguousarray(inv, dtype=float), *segs)
         self._synced = key
 
     def _aux(self, t, y, out) -> Aux:

@@ -9,7 +9,8 @@ numpy reference path, which supports everything). Layout:
 * connections: ``front``, ``rear``, initial stroke offset ``x0d``, ``scale`` (units in series),
   ``off_c``, ``has_buff``;
 * external forces, at most one of each lowered kind, with their index in the system's list
-  (``ext_pos``: resistance, brakes, grade, curves; -1 when absent).
+  (``ext_pos``: resistance, brakes, grade, curves, traction, dynamic brake; -1 when absent); the
+  throttle schedules' current segments are dynamic (advanced at their scheduled times).
 
 Mode states change only in the reference ``reset`` methods (Python); :class:`CompiledSystem` copies
 them into the dynamic arrays ``D`` before the next evaluation (``sync``).
@@ -22,9 +23,11 @@ from buffers.friction_real import FrictionReal
 from buffers.friction_theoretical import FrictionTheoretical
 from buffers.spring import Spring
 from consists.forces.curvature import CurveResistance
+from consists.forces.dynamic_brake import DynamicBrake
 from consists.forces.grade import GradeForce
 from consists.forces.pneumatic import PneumaticBrakes
 from consists.forces.resistance import RunningResistance
+from consists.forces.traction import Traction
 
 from crash.anticlimber import Anticlimber
 from crash.coupler_stack import CouplerStack
@@ -34,7 +37,7 @@ from crash.parallel import Parallel
 from .composites import ANTICLIMBER, COUPLER_STACK, CRUMPLE_ZONE, EMPTY, PARALLEL
 from .elements import FRICTION_REAL, FRICTION_THEORETICAL, SPRING, TREE
 
-_EXT_KINDS = (RunningResistance, PneumaticBrakes, GradeForce, CurveResistance)
+_EXT_KINDS = (RunningResistance, PneumaticBrakes, GradeForce, CurveResistance, Traction, DynamicBrake)
 
 
 class _Tables:
@@ -174,7 +177,7 @@ def lower(system):
     ty = np.array(tabs.y + [0.0, 0.0])
 
     n, m = system.n, system.m
-    ext_pos = np.full(4, -1, dtype=np.int64)
+    ext_pos = np.full(len(_EXT_KINDS), -1, dtype=np.int64)
     found = {}
     for k, fe in enumerate(system.external):
         kinds = [q for q, cls in enumerate(_EXT_KINDS) if type(fe) is cls]
@@ -222,6 +225,21 @@ def lower(system):
         return (np.stack([np.broadcast_to(getattr(fe, scale_attr), n), np.broadcast_to(fe.length, n)], axis=1),
                 float(fe.offset), fe.starts.astype(float), np.asarray(getattr(fe, values_attr), float))
 
+    curves = _Tables()  # effort curves of traction and dynamic brake, np.interp semantics
+
+    def effort(q):
+        if q not in found:
+            return np.zeros(0, dtype=np.int64), np.zeros((0, 2), dtype=np.int64)
+        fe = found[q]
+        tab = np.array([curves.add(sp, fo, np.zeros(max(len(sp) - 1, 0))) for sp, fo in fe.curves],
+                       dtype=np.int64).reshape(-1, 2)
+        return fe.bodies.astype(np.int64), tab
+
+    tr_body, tr_tab = effort(4)
+    tr_par = (np.stack([found[4].power, found[4].cap], axis=1).astype(float) if 4 in found else np.zeros((0, 2)))
+    db_body, db_tab = effort(5)
+    cx = np.array(curves.x + [0.0, 1.0])
+    cy = np.array(curves.y + [0.0, 0.0])
     gr = profile(2, "mg", "grade")
     cu = profile(3, "mgk", "curvature")
     x0d = (system.x0[system.rear] - system.x0[system.front]).astype(float)
@@ -250,5 +268,15 @@ def lower(system):
     P = (n, m, system.ny, conns.n_guards, ik, pf, tx, ty, system.front.astype(np.int64),
          system.rear.astype(np.int64), x0d, conns.scale.astype(float), conns.off_c.astype(float),
          conns.has_buff.copy(), system.minv.astype(float), ext_pos, res, br_body, br_par, br_mu,
-         np.array(mu_x), np.array(mu_y), ra, rd, rT, *gr, *cu, gmap, buff_inst, draft_inst)
+         np.array(mu_x), np.array(mu_y), ra, rd, rT, *gr, *cu, gmap, buff_inst, draft_inst,
+         tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy)
     return P, ""
+
+
+def schedule_segments(schedules) -> np.ndarray:
+    """``(start, level at start, slope)`` of each schedule's current segment (``forces.common.Schedule``)."""
+    out = np.zeros((len(schedules), 3))
+    for i, sc in enumerate(schedules):
+        k = sc.seg
+        out[i] = sc.starts[k], sc.c0[k], sc.slope[k]
+    return out

@@ -35,14 +35,22 @@ def _mean_over_length(front, length, starts, values):
     return acc / length
 
 
+@njit(cache=True)
+def _throttle(seg, q, t):
+    """``Schedule.value``: the current segment's level at ``t``, within [0, 1]."""
+    c = seg[q, 1] + (seg[q, 2] * (t - seg[q, 0]) if seg[q, 2] != 0.0 else 0.0)
+    return min(max(c, 0.0), 1.0)
+
+
 @njit(cache=True, error_model="numpy")
 def evaluate(t, y, P, D):
     """One evaluation: ``(dy, S, d, dd, a, F_ext, reaction, g, u, w, f, sgn, active, rigid, lo, hi)``,
     the last three per connection, the five before per element instance."""
     (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
-     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst) = P
-    z, side, off_t, has_draft, held, bdir, R, Bs, inv = D
+     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
+     tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy) = P
+    z, side, off_t, has_draft, held, bdir, R, Bs, inv, tr_seg, db_seg = D
     ni = ik.shape[0]
     scratch = np.empty(4)
     x = y[:n]
@@ -148,6 +156,21 @@ def evaluate(t, y, P, D):
             f = -bdir[b] * (lv * (full * mu_v))
             Fext[i] += f
             Pext[ext_pos[1]] += f * v[i]
+    for q in range(tr_body.size):  # traction (consists/forces/traction.py)
+        i = tr_body[q]
+        va = abs(v[i])
+        c = _throttle(tr_seg, q, t)
+        f = interp(cx, cy, tr_tab[q, 0], tr_tab[q, 1], va)
+        p_lim = tr_par[q, 0] / max(va, 1e-9) if np.isfinite(tr_par[q, 0]) else np.inf
+        f = min(c * min(f, p_lim), tr_par[q, 1])
+        Fext[i] += f
+        Pext[ext_pos[4]] += f * v[i]
+    for q in range(db_body.size):  # dynamic brake (consists/forces/dynamic_brake.py)
+        i = db_body[q]
+        c = _throttle(db_seg, q, t)
+        f = -c * interp(cx, cy, db_tab[q, 0], db_tab[q, 1], abs(v[i])) * np.tanh(v[i] / V_REG_MPS)
+        Fext[i] += f
+        Pext[ext_pos[5]] += f * v[i]
     a = Fext.copy()
     for j in range(m):
         a[front[j]] += S[j]
@@ -167,7 +190,12 @@ def evaluate(t, y, P, D):
             r[q] = a[rear[R[q]]] - a[front[R[q]]]
         for q in range(Bs.size):
             r[nr + q] = a[Bs[q]]
-        lam = inv @ r
+        lam = np.zeros(nc)  # inv @ r, without BLAS (small; BLAS threads would compete for the core)
+        for p in range(nc):
+            acc = 0.0
+            for q in range(nc):
+                acc += inv[p, q] * r[q]
+            lam[p] = acc
         for q in range(nr):
             j = R[q]
             S[j] = lam[q]
@@ -217,8 +245,9 @@ def guard_values(y, cand, P, D):
     arithmetic as :func:`evaluate`, so the values are those the full evaluation would give."""
     (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
-     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst) = P
-    z, side, off_t, has_draft, held, bdir, R, Bs, inv = D
+     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
+     tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy) = P
+    z, side, off_t, has_draft, held, bdir, R, Bs, inv, tr_seg, db_seg = D
     out = np.empty(cand.size)
     scratch = np.empty(4)
     gbuf = np.empty(64)

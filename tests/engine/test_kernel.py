@@ -71,7 +71,20 @@ def aar_freight() -> dict:
     return doc
 
 
+def traction_then_dynamic_brake() -> dict:
+    """Traction notched up and down (ramped), then the dynamic brake: throttle schedules on both."""
+    doc = example("traction_start.toml", 30.0)
+    doc["forces"]["traction"]["loco"]["notches"] = [{"t_s": 0.0, "level": 1.0}, {"t_s": 8.0, "level": 0.4},
+                                                    {"t_s": 14.0, "level": 0.0}]
+    doc["forces"]["dynamic_brake"] = {"loco": {
+        "effort": [{"speed_mps": 0.0, "force_N": 0.0}, {"speed_mps": 2.0, "force_N": 300e3},
+                   {"speed_mps": 20.0, "force_N": 460e3}],
+        "notches": [{"t_s": 0.0, "level": 0.0}, {"t_s": 16.0, "level": 1.0}], "ramp_N_per_s": 50e3}}
+    return doc
+
+
 def _systems():
+    yield "traction and dynamic brake", traction_then_dynamic_brake()
     yield "freight, theoretical gears", example("freight_emergency_braking.toml")
     yield "aar freight", aar_freight()
     yield "hilly, velocity-blend gears", hilly_real_gears()
@@ -148,9 +161,9 @@ def _both(doc):
 
 @pytest.mark.parametrize("doc", [example("two_car_impact.toml"), example("shunting_impact.toml"),
                                  example("rescue_braking.toml"), example("freight_emergency_braking.toml", 14.0),
-                                 aar_freight(), hilly_real_gears(), sprung_impact()],
+                                 aar_freight(), hilly_real_gears(), sprung_impact(), traction_then_dynamic_brake()],
                          ids=["two_car_impact", "shunting_impact", "rescue_braking", "freight_emergency", "aar_freight",
-                              "hilly_real", "sprung_impact"])
+                              "hilly_real", "sprung_impact", "traction_dynamic_brake"])
 def test_runs_equal_the_reference(doc):
     k, r = _both(doc)
     assert k["status"] == r["status"] == "complete"
@@ -165,9 +178,9 @@ def test_runs_equal_the_reference(doc):
     # 1e-5 s, not the 1e-8 s location tolerance: a slack that closes at a grazing stroke rate (1e-9 m/s
     # in the shunting case) has an ill-conditioned time that round-off moves by microseconds
     assert np.max(np.abs(te_k - te_r), initial=0.0) < 1e-5
-    ke0 = k["energy"]["initial_kinetic_J"]
-    assert abs(k["energy"]["balance_error_J"]) < 1e-6 * ke0
-    assert abs(k["energy"]["dissipated_J"] - r["energy"]["dissipated_J"]) < 1e-6 * ke0
+    scale = max(k["energy"]["initial_kinetic_J"], abs(r["energy"]["external_work_J"]))  # a start from rest: work
+    assert abs(k["energy"]["balance_error_J"]) < 1e-6 * scale
+    assert abs(k["energy"]["dissipated_J"] - r["energy"]["dissipated_J"]) < 1e-6 * scale
 
 
 @pytest.mark.parametrize("doc,kinds", [
@@ -175,7 +188,8 @@ def test_runs_equal_the_reference(doc):
     (aar_freight(), {"reversal", "on_loading", "on_unloading", "brake_hold"}),
     (sprung_impact(), {"bottoming", "solid_released", "contact", "slack_closed_buff"}),
     (example("freight_emergency_braking.toml", 14.0), {"lock", "unlock_loading", "unlock_unloading"}),
-], ids=["hilly", "aar", "sprung", "theoretical"])
+    (traction_then_dynamic_brake(), {"throttle", "dynamic_brake", "slack_closed_draft"}),
+], ids=["hilly", "aar", "sprung", "theoretical", "traction"])
 def test_the_cases_reach_the_modes_they_are_meant_to_compare(doc, kinds):
     """The comparisons above prove little unless the cases reach these modes and events."""
     k, _ = _both(doc)
@@ -183,10 +197,13 @@ def test_the_cases_reach_the_modes_they_are_meant_to_compare(doc, kinds):
     assert kinds <= seen, seen
 
 
-def test_the_hilly_case_has_every_lowered_external_force():
-    system, _ = build(validate(hilly_real_gears()))
-    names = {type(fe).__name__ for fe in system.external}
-    assert {"GradeForce", "CurveResistance", "PneumaticBrakes", "RunningResistance"} <= names
+def test_the_cases_have_every_lowered_external_force():
+    names = set()
+    for doc in (hilly_real_gears(), traction_then_dynamic_brake()):
+        system, _ = build(validate(doc))
+        names |= {type(fe).__name__ for fe in system.external}
+    assert {"GradeForce", "CurveResistance", "PneumaticBrakes", "RunningResistance", "Traction",
+            "DynamicBrake"} <= names
 
 
 def test_auto_falls_back_and_compiled_refuses_with_the_path():
