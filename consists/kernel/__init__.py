@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from buffers.base import Element
 from consists.system import Aux, TrainSystem
 
 from .lower import lower, schedule_segments
@@ -56,6 +57,16 @@ class CompiledSystem:
         kinds = {type(fe).__name__: fe for fe in system.external}
         self.brakes = kinds.get("PneumaticBrakes")
         self.traction, self.dynamic_brake = kinds.get("Traction"), kinds.get("DynamicBrake")
+        # the dynamic arrays, refilled in place at every sync
+        self._zs = [(a, b, conns.groups[k]) for k, (a, b) in self.ranges.items()]
+        self._lockable = [g for g in conns.groups.values() if type(g.elem).rigid is not Element.rigid]
+        self._side = np.zeros(system.m, dtype=np.int64)
+        self._off_t = np.zeros(system.m)
+        self._has_draft = np.zeros(system.m, dtype=bool)
+        nb = self.brakes.nb if self.brakes is not None else 0
+        self._held, self._bdir = np.zeros(nb, dtype=bool), np.zeros(nb)
+        self._no_stuck = np.zeros(system.n, dtype=bool)
+        self._no_R, self._no_inv = np.zeros(0, dtype=np.int64), np.zeros((0, 0))
         self._synced = None
         self.sync()
 
@@ -65,28 +76,30 @@ class CompiledSystem:
         key = (s.conns.version, s.state_version)
         if key == self._synced:
             return
-        for k, (a, b) in self.ranges.items():
-            z = s.conns.groups[k].z
-            self.z[a:b, : z.shape[1]] = z
+        for a, b, g in self._zs:
+            self.z[a:b, : g.z.shape[1]] = g.z
         c = s.conns
+        np.copyto(self._side, c.side)
+        np.copyto(self._off_t, c.off_t)
+        np.copyto(self._has_draft, c.has_draft)
         if self.brakes is not None:
-            held = self.brakes.held.copy()
-            bdir = self.brakes.dir.astype(float)
-        else:
-            held, bdir = np.zeros(0, dtype=bool), np.zeros(0)
-        self.stuck = s._stuck() if s.n_ext_guards else np.zeros(s.n, dtype=bool)
-        rigid = np.zeros(s.m, dtype=bool)
-        for g in c.groups.values():
-            sgn = c.side[g.conn]
-            rg = g.elem.rigid(g.z) & (sgn != 0) & ((g.role == 0) | (g.role == sgn))
-            rigid[g.conn[rg]] = True
-        R, Bs, inv = np.zeros(0, dtype=np.int64), np.flatnonzero(self.stuck), np.zeros((0, 0))
-        if rigid.any():
-            R, Bs, _, inv = s._rigid_solver(rigid, self.stuck)
+            np.copyto(self._held, self.brakes.held)
+            np.copyto(self._bdir, self.brakes.dir)
+        # a new array each time: the Aux of earlier evaluations keep theirs (compared across resets)
+        self.stuck = s._stuck() if s.n_ext_guards else self._no_stuck
+        R, Bs, inv = self._no_R, np.flatnonzero(self.stuck).astype(np.int64), self._no_inv
+        if self._lockable:
+            rigid = np.zeros(s.m, dtype=bool)
+            for g in self._lockable:
+                sgn = c.side[g.conn]
+                rg = g.elem.rigid(g.z) & (sgn != 0) & ((g.role == 0) | (g.role == sgn))
+                rigid[g.conn[rg]] = True
+            if rigid.any():
+                R, Bs, _, inv = s._rigid_solver(rigid, self.stuck)
+                R, Bs, inv = R.astype(np.int64), Bs.astype(np.int64), np.ascontiguousarray(inv, dtype=float)
         segs = [schedule_segments(fe.schedules) if fe is not None else np.zeros((0, 3))
                 for fe in (self.traction, self.dynamic_brake)]
-        self.D = (self.z, c.side.astype(np.int64), c.off_t.astype(float), c.has_draft.copy(), held, bdir,
-                  R.astype(np.int64), Bs.astype(np.int64), np.ascontiguousarray(inv, dtype=float), *segs)
+        self.D = (self.z, self._side, self._off_t, self._has_draft, self._held, self._bdir, R, Bs, inv, *segs)
         self._synced = key
 
     def _aux(self, t, y, out) -> Aux:
