@@ -364,20 +364,20 @@ class Integrator:
                     self._sample(ye, aux_e)
                     y = ye.copy()
                     dy, aux, g = self._settle(te, y, fired, aux_e)
-                    self._sample(y, aux)
                     t = te
                 else:
                     if opt.refine_peaks:
                         self._peak_samples(t, y, K, h, aux, aux1, 1.0)
                     t, y, dy, aux, g = t + h, y1, dy1, aux1, g1
-                    if abs(t - t_stop) < 1e-12 and t_stop < t_end:
-                        t = t_stop
-                        for fe in s.external:
-                            if any(abs(ts - t) < 1e-12 for ts in fe.schedule_s):
-                                self._event(t, -1, fe.on_schedule(t), aux, name=fe.name)
-                                s.state_version += 1  # its input changed (a compiled kernel re-reads it)
-                        dy, aux, g = self._settle(t, y)
-                    self._sample(y, aux)
+                # a scheduled input change at the end of the step (also when an event was located at it)
+                if abs(t - t_stop) < 1e-12 and t_stop < t_end:
+                    t = t_stop
+                    for fe in s.external:
+                        if any(abs(ts - t) < 1e-12 for ts in fe.schedule_s):
+                            self._event(t, -1, fe.on_schedule(t), aux, name=fe.name)
+                            s.state_version += 1  # its input changed (a compiled kernel re-reads it)
+                    dy, aux, g = self._settle(t, y)
+                self._sample(y, aux)
                 self.n_steps += 1
                 h *= min(5.0, 0.9 * max(err, 1e-10) ** -0.2)
                 if self.progress is not None and time.perf_counter() - last_progress > 0.5:
