@@ -53,12 +53,26 @@ class _Progress:
             print(file=sys.stderr)
 
 
+def _load_kernel(sc, quiet: bool) -> None:
+    """Load the compiled kernel before the run (the run's wall time then excludes it), saying so when it
+    had to be compiled (the first run after an install or an update)."""
+    if sc.solver.kernel == "reference":
+        return
+    from consists.kernel import warm_up
+
+    took = warm_up()
+    if took > 2.0 and not quiet:
+        print(f"compiled the numba kernel in {took:.0f} s (first run after an install; cached from now on)",
+              file=sys.stderr)
+
+
 def cmd_run(args) -> int:
     from service.runner import run_to_dir
 
     sc, text = _load(args.scenario)
     _build_check(sc, args.scenario)
     out = Path(args.out)
+    _load_kernel(sc, args.quiet)
     progress = _Progress(not args.quiet)
     doc = run_to_dir(sc, text, out, progress, rrd=not getattr(args, "no_rrd", False))
     progress.done()
@@ -131,7 +145,10 @@ def cmd_serve(args) -> int:
         return 2
     import uvicorn
 
+    from consists.kernel import warm_up
     from service.api import create_app
+
+    warm_up()  # compile once here (first start after an install), so that workers find it in the cache
 
     print(f"drawbar: serving on http://{settings.host}:{settings.port}/v1 (store {settings.data_dir}, "
           f"{'token required' if settings.tokens else 'no token: loopback only'})", file=sys.stderr)

@@ -172,4 +172,10 @@ def warm_up() -> float:
     system, _ = build(validate(doc))
     attach(system, "compiled")
     Integrator(system, SolverOptions()).run(doc["run"]["t_end_s"])
+    # the helpers a short run may not reach (called from Python with these argument types)
+    k = system.kernel
+    y = system.initial_y()
+    K = np.zeros((7, y.size))
+    k.dense(y, K, 1e-3, 0.5)
+    k.flip_thetas(np.zeros(2), np.zeros((2, 4)), 1e-3, np.ones(1), 1.0, 1)
     return time.perf_counter() - t0
