@@ -296,3 +296,21 @@ def test_every_visited_state_evaluates_alike(name):
     assert result.status == "complete"
     assert rec.checked > 50
     assert rec.worst < 1e-9
+
+
+def test_without_numba_runs_take_the_reference_path():
+    """A machine where numba cannot be imported still runs everything, on the numpy path."""
+    import subprocess
+    import sys
+
+    code = ("import sys; sys.modules['numba'] = None\n"
+            "import tomllib\n"
+            "from consists.run import simulate\n"
+            "from consists.scenario import validate\n"
+            "sc = validate(tomllib.load(open('examples/two_car_impact.toml', 'rb')))\n"
+            "r, _, _ = simulate(sc, '')\n"
+            "print(r.status, '|', r.kernel)\n")
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    status, kernel = p.stdout.strip().split(" | ")
+    assert status == "complete" and kernel.startswith("reference: numba is not available")

@@ -1,0 +1,121 @@
+"""The compiled evaluation of one train: the integrator's calls into the numba functions of
+:mod:`consists.kernel.rhs` and :mod:`consists.kernel.solver`, and the copy of mode states into the
+kernel's arrays after every reset (``sync``)."""
+from __future__ import annotations
+
+import numpy as np
+
+from buffers.base import Element
+from consists.system import Aux, TrainSystem
+
+from .lower import schedule_segments
+from .rhs import evaluate as _evaluate
+from .solver import A, B, C, E, PD, dense, flip_thetas, locate, step, track_peaks
+
+
+class _Cache(dict):
+    """``Aux.cache`` of the reference path, ``{group key: (sgn, active, u, w, f)}``, cut on demand from
+    the kernel's per-instance outputs (only the resets of an event read it)."""
+
+    def __init__(self, ranges, out):
+        super().__init__()
+        self._ranges, self._out = ranges, out
+
+    def __missing__(self, key):
+        a, b = self._ranges[key]
+        out = self._out
+        val = (out[11][a:b], out[12][a:b], out[8][a:b], out[9][a:b], out[10][a:b])
+        self[key] = val
+        return val
+
+
+class CompiledSystem:
+    """The compiled evaluation of one :class:`TrainSystem` (built by :func:`attach`)."""
+
+    def __init__(self, system: TrainSystem, P: tuple):
+        self.sys, self.P = system, P
+        conns = system.conns
+        self.ranges, start = {}, 0
+        for key in conns._keys:
+            n = conns.groups[key].elem.n
+            self.ranges[key] = (start, start + n)
+            start += n
+        width = max([4] + [g.elem.n_state for g in conns.groups.values()])
+        self.z = np.zeros((start, width))
+        kinds = {type(fe).__name__: fe for fe in system.external}
+        self.brakes = kinds.get("PneumaticBrakes")
+        self.traction, self.dynamic_brake = kinds.get("Traction"), kinds.get("DynamicBrake")
+        # the dynamic arrays, refilled in place at every sync
+        self._zs = [(a, b, conns.groups[k]) for k, (a, b) in self.ranges.items()]
+        self._lockable = [g for g in conns.groups.values() if type(g.elem).rigid is not Element.rigid]
+        self._side = np.zeros(system.m, dtype=np.int64)
+        self._off_t = np.zeros(system.m)
+        self._has_draft = np.zeros(system.m, dtype=bool)
+        nb = self.brakes.nb if self.brakes is not None else 0
+        self._held, self._bdir = np.zeros(nb, dtype=bool), np.zeros(nb)
+        self._no_stuck = np.zeros(system.n, dtype=bool)
+        self._no_R, self._no_inv = np.zeros(0, dtype=np.int64), np.zeros((0, 0))
+        self._synced = None
+        self.sync()
+
+    def sync(self) -> None:
+        """Copy the mode states (changed by the reference resets) into the kernel's arrays."""
+        s = self.sys
+        key = (s.conns.version, s.state_version)
+        if key == self._synced:
+            return
+        for a, b, g in self._zs:
+            self.z[a:b, : g.z.shape[1]] = g.z
+        c = s.conns
+        np.copyto(self._side, c.side)
+        np.copyto(self._off_t, c.off_t)
+        np.copyto(self._has_draft, c.has_draft)
+        if self.brakes is not None:
+            np.copyto(self._held, self.brakes.held)
+            np.copyto(self._bdir, self.brakes.dir)
+        # a new array each time: the Aux of earlier evaluations keep theirs (compared across resets)
+        self.stuck = s._stuck() if s.n_ext_guards else self._no_stuck
+        R, Bs, inv = self._no_R, np.flatnonzero(self.stuck).astype(np.int64), self._no_inv
+        if self._lockable:
+            rigid = np.zeros(s.m, dtype=bool)
+            for g in self._lockable:
+                sgn = c.side[g.conn]
+                rg = g.elem.rigid(g.z) & (sgn != 0) & ((g.role == 0) | (g.role == sgn))
+                rigid[g.conn[rg]] = True
+            if rigid.any():
+                R, Bs, _, inv = s._rigid_solver(rigid, self.stuck)
+                R, Bs, inv = R.astype(np.int64), Bs.astype(np.int64), np.ascontiguousarray(inv, dtype=float)
+        segs = [schedule_segments(fe.schedules) if fe is not None else np.zeros((0, 3))
+                for fe in (self.traction, self.dynamic_brake)]
+        self.D = (self.z, self._side, self._off_t, self._has_draft, self._held, self._bdir, R, Bs, inv, *segs)
+        self._synced = key
+
+    def _aux(self, t, y, out) -> Aux:
+        n = self.sys.n
+        return Aux(t, out[2], out[3], out[1], out[13], out[14], out[15], _Cache(self.ranges, out), out[4],
+                   out[5], y[:n], y[n : 2 * n], out[6], self.stuck, g=out[7])
+
+    # --- what the integrator calls ----------------------------------------------------------------
+    def evaluate(self, t: float, y: np.ndarray):
+        self.sync()
+        out = _evaluate(t, y, self.P, self.D)
+        return out[0], self._aux(t, y, out)
+
+    def step(self, t, y, dy, h, sc, rtol):
+        self.sync()
+        y1, K, err, out = step(t, y, dy, h, sc, rtol, self.sys.n, self.P, self.D, A, B, C, E)
+        return y1, K, err, self._aux(t + h, y1, out)
+
+    def locate(self, t0, y0, K, h, g0, g1, cand, tol):
+        self.sync()
+        th, yb, out, fired, n_eval = locate(t0, y0, K, h, g0, g1, cand.astype(np.int64), tol, self.P, self.D, PD)
+        return th, yb, self._aux(t0 + th * h, yb, out), cand[fired], n_eval
+
+    def dense(self, y0, K, h, theta):
+        return dense(y0, K, h, theta, PD)
+
+    flip_thetas = staticmethod(flip_thetas)
+
+    def track_peaks(self, aux, peak_c, t_c, peak_t, t_t, stroke):
+        c = self.sys.conns
+        track_peaks(aux.t, aux.S, aux.d, c.side, c.off_c, c.off_t, peak_c, t_c, peak_t, t_t, stroke)
