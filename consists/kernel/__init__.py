@@ -9,11 +9,42 @@ implementation of each mode machine is enough. ``tests/engine/test_kernel.py`` r
 """
 from __future__ import annotations
 
+import hashlib
+import os
+from pathlib import Path
+
 import numpy as np
 
 from consists.system import TrainSystem
 
 MODES = ("auto", "compiled", "reference")
+_SOURCES = [*sorted(Path(__file__).parent.glob("*.py")), Path(__file__).parents[1] / "forces" / "common.py"]
+
+
+def _import_compiled():
+    """Import the compiled modules with numba's cache in a folder named after a digest of their sources.
+
+    numba keys a cached function on its own file only, not on the functions it calls in other files nor
+    the constants it captured, so an edit of ``composites.py`` would leave a stale ``rhs.evaluate`` in
+    the cache. A folder per version of the sources avoids that. The folder is under ``NUMBA_CACHE_DIR``
+    if set, else beside this package (``__pycache__``) when writable, else ``~/.cache/drawbar``."""
+    from numba.core import config
+
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in _SOURCES)).hexdigest()[:16]
+    here = Path(__file__).parent / "__pycache__"
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        base = Path(os.environ["NUMBA_CACHE_DIR"])
+    elif os.access(here if here.exists() else here.parent, os.W_OK):
+        base = here
+    else:
+        base = Path.home() / ".cache" / "drawbar"
+    before = config.CACHE_DIR
+    config.CACHE_DIR = str(base / f"numba-{digest}")  # read when the jitted functions are defined
+    try:
+        from . import compiled, lower
+    finally:
+        config.CACHE_DIR = before
+    return compiled.CompiledSystem, lower.lower
 
 
 class KernelUnavailable(ValueError):
@@ -31,8 +62,7 @@ def attach(system: TrainSystem, mode: str = "auto") -> str:
     if mode == "reference":
         return "reference: asked for"
     try:  # numba and the compiled twins load only here: without numba the reference path still runs
-        from .compiled import CompiledSystem
-        from .lower import lower
+        CompiledSystem, lower = _import_compiled()
     except ImportError as exc:
         if mode == "compiled":
             raise KernelUnavailable(f"solver.kernel: 'compiled' asked for, but numba is not available ({exc})") from None

@@ -14,6 +14,10 @@ Block layouts (offsets from the block start ``o``):
 * coupler stack (10): ``cg, cgs, fgb, ct, cts, fp, smax, fs, has_gear, x(fp)``, then the inverse law's
   knots ``fa, fb, xa, xb, s0, s1, s2`` for the tube intact and exhausted (``crash/coupler_stack.py``);
 * crumple zone (11): envelope table start and length, ``s1, s_end, ku, kus`` (``crash/crumple_zone.py``);
+* screw coupling (15): its table start and length, the breaking load (``buffers/screw_coupling.py``);
+* rubber (16): curve form (0 polynomial, 1 power, 2 table), ``T, k_solid, psi, v_t, lambda``, power law
+  ``F_ref, u_ref, n``, table start and length, polynomial degree and coefficients (``buffers/rubber.py``);
+* side-buffer pair (14): ``n_parallel``, then one buffer's block (``buffers/side_buffers.py``);
 * empty slot (0);
 * anticlimber (12): ``gap``, the structure's guard count, the structure's block (``crash/anticlimber.py``);
 * parallel (13): number of paths, per path ``(block offset, z offset, guard offset)``, then the blocks
@@ -25,7 +29,7 @@ from numba import njit
 
 from .elements import NEVER, SPRING, spring, table
 
-EMPTY, COUPLER_STACK, CRUMPLE_ZONE, ANTICLIMBER, PARALLEL = 0, 10, 11, 12, 13
+EMPTY, COUPLER_STACK, CRUMPLE_ZONE, ANTICLIMBER, PARALLEL, SIDE_BUFFERS, SCREW_COUPLING, RUBBER = 0, 10, 11, 12, 13, 14, 15, 16
 BIG = 1e6  # crash._parts.BIG
 CS_ELASTIC, CS_CRUSHING, CS_EXHAUSTED, CS_SHEARED = 0, 1, 2, 3
 CS_EPS = 1e-10  # crash.coupler_stack._EPS
@@ -95,7 +99,31 @@ def _zone_guards(pf, i, o, z, zo, u, w, g, go):
         g[go + 1] = NEVER
 
 
-# --- leaves: spring, stack, zone, empty --------------------------------------------------------
+# --- screw coupling, rubber ---------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _rubber_loading(pf, i, o, u, tx, ty):
+    u = max(u, 0.0)
+    kind = pf[i, o + 1]
+    if kind == 0:
+        f = 0.0
+        for q in range(int(pf[i, o + 12])):
+            f += pf[i, o + 13 + q] * u ** (q + 1)
+        return f
+    if kind == 1:
+        return pf[i, o + 7] * (u / pf[i, o + 8]) ** pf[i, o + 9]
+    return table(tx, ty, int(pf[i, o + 10]), int(pf[i, o + 11]), u)
+
+
+@njit(cache=True, inline="always")
+def _rubber_force(pf, i, o, u, w, tx, ty):
+    T, ks, psi, vt, lam = pf[i, o + 2], pf[i, o + 3], pf[i, o + 4], pf[i, o + 5], pf[i, o + 6]
+    s = min(max((w + vt) / (2 * vt), 0.0), 1.0)
+    beta = s * s * (3.0 - 2.0 * s)
+    fl = _rubber_loading(pf, i, o, min(u, T), tx, ty)
+    return fl * (1 - psi * (1 - beta) + lam * w) + ks * max(u - T, 0.0)
+
+
+# --- leaves: spring, stack, zone, screw coupling, rubber, empty ------------------------------------
 @njit(cache=True)
 def leaf_force(pf, i, o, z, zo, u, w, tx, ty, scratch):
     kind = pf[i, o]
@@ -105,11 +133,15 @@ def leaf_force(pf, i, o, z, zo, u, w, tx, ty, scratch):
         return _zone_force(pf, i, o, z, zo, u, tx, ty)
     if kind == SPRING:
         return spring(pf, i, o, z, zo, u, w, scratch, 0, False)
+    if kind == SCREW_COUPLING:
+        return table(tx, ty, int(pf[i, o + 1]), int(pf[i, o + 2]), max(u, 0.0))
+    if kind == RUBBER:
+        return _rubber_force(pf, i, o, u, w, tx, ty)
     return 0.0
 
 
 @njit(cache=True)
-def leaf_guards(pf, i, o, z, zo, u, w, f, g, go):
+def leaf_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty):
     kind = pf[i, o]
     if kind == COUPLER_STACK:
         _stack_guards(pf, i, o, z, zo, u, w, f, g, go)
@@ -117,6 +149,11 @@ def leaf_guards(pf, i, o, z, zo, u, w, f, g, go):
         _zone_guards(pf, i, o, z, zo, u, w, g, go)
     elif kind == SPRING:
         g[go] = pf[i, o + 4] - u if z[i, zo] == 1 else u - pf[i, o + 4]
+    elif kind == RUBBER:  # SolidStopModes at the travel
+        g[go] = pf[i, o + 2] - u if z[i, zo] == 1 else u - pf[i, o + 2]
+    elif kind == SCREW_COUPLING:  # overload: the elastic force against the breaking load
+        fe = table(tx, ty, int(pf[i, o + 1]), int(pf[i, o + 2]), max(u, 0.0))
+        g[go] = pf[i, o + 3] - fe if z[i, zo] == 1 else fe - pf[i, o + 3]
 
 
 @njit(cache=True)
@@ -126,7 +163,7 @@ def leaf_rest(pf, i, o, z, zo):
         return BIG if z[i, zo] == CS_SHEARED else z[i, zo + 1]
     if kind == CRUMPLE_ZONE:
         return z[i, zo + 3]
-    if kind == SPRING:
+    if kind == SPRING or kind == SCREW_COUPLING or kind == RUBBER:
         return 0.0
     return BIG  # an empty slot
 
@@ -139,6 +176,8 @@ def part_force(pf, i, o, z, zo, u, w, tx, ty, scratch):
         if z[i, zo] != AC_CONTACT:
             return 0.0
         return max(leaf_force(pf, i, o + 3, z, zo + 1, u - pf[i, o + 1], w, tx, ty, scratch), 0.0)
+    if pf[i, o] == SIDE_BUFFERS:  # n buffers side by side: n times one buffer's force
+        return max(pf[i, o + 1] * leaf_force(pf, i, o + 2, z, zo, u, w, tx, ty, scratch), 0.0)
     return max(leaf_force(pf, i, o, z, zo, u, w, tx, ty, scratch), 0.0)
 
 
@@ -146,11 +185,13 @@ def part_force(pf, i, o, z, zo, u, w, tx, ty, scratch):
 def part_rest(pf, i, o, z, zo):
     if pf[i, o] == ANTICLIMBER:
         return pf[i, o + 1] + leaf_rest(pf, i, o + 3, z, zo + 1)
+    if pf[i, o] == SIDE_BUFFERS:
+        return leaf_rest(pf, i, o + 2, z, zo)
     return leaf_rest(pf, i, o, z, zo)
 
 
 @njit(cache=True)
-def part_guards(pf, i, o, z, zo, u, w, f, g, go):
+def part_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty):
     if pf[i, o] == ANTICLIMBER:
         us = u - pf[i, o + 1]
         rest = leaf_rest(pf, i, o + 3, z, zo + 1)
@@ -160,9 +201,12 @@ def part_guards(pf, i, o, z, zo, u, w, f, g, go):
         for c in range(ng):
             g[go + 1 + c] = NEVER
         if con:
-            leaf_guards(pf, i, o + 3, z, zo + 1, us, w, f, g, go + 1)
+            leaf_guards(pf, i, o + 3, z, zo + 1, us, w, f, g, go + 1, tx, ty)
         return
-    leaf_guards(pf, i, o, z, zo, u, w, f, g, go)
+    if pf[i, o] == SIDE_BUFFERS:
+        leaf_guards(pf, i, o + 2, z, zo, u, w, f / pf[i, o + 1], g, go, tx, ty)
+        return
+    leaf_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty)
 
 
 # --- the instance: a parallel of parts, or one part --------------------------------------------
@@ -202,6 +246,6 @@ def tree_guards(pf, i, z, u, w, f, g, go, ng, active, tx, ty, scratch):
             b = 2 + 3 * k
             o, zo, gk = int(pf[i, b]), int(pf[i, b + 1]), int(pf[i, b + 2])
             fk = part_force(pf, i, o, z, zo, u, 0.0, tx, ty, scratch)  # the path's share (no locked paths)
-            part_guards(pf, i, o, z, zo, u, w, fk, g, go + gk)
+            part_guards(pf, i, o, z, zo, u, w, fk, g, go + gk, tx, ty)
         return
-    part_guards(pf, i, 0, z, 0, u, w, f, g, go)
+    part_guards(pf, i, 0, z, 0, u, w, f, g, go, tx, ty)

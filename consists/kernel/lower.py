@@ -21,6 +21,9 @@ import numpy as np
 
 from buffers.friction_real import FrictionReal
 from buffers.friction_theoretical import FrictionTheoretical
+from buffers.rubber import Rubber
+from buffers.screw_coupling import ScrewCoupling
+from buffers.side_buffers import SideBuffers
 from buffers.spring import Spring
 from consists.forces.curvature import CurveResistance
 from consists.forces.dynamic_brake import DynamicBrake
@@ -34,7 +37,8 @@ from crash.coupler_stack import CouplerStack
 from crash.crumple_zone import CrumpleZone
 from crash.parallel import Parallel
 
-from .composites import ANTICLIMBER, COUPLER_STACK, CRUMPLE_ZONE, EMPTY, PARALLEL
+from .composites import (ANTICLIMBER, COUPLER_STACK, CRUMPLE_ZONE, EMPTY, PARALLEL, RUBBER, SCREW_COUPLING,
+                         SIDE_BUFFERS)
 from .elements import FRICTION_REAL, FRICTION_THEORETICAL, SPRING, TREE
 
 _EXT_KINDS = (RunningResistance, PneumaticBrakes, GradeForce, CurveResistance, Traction, DynamicBrake)
@@ -93,7 +97,23 @@ def _leaf_block(e, l: int, tabs: _Tables):
     if type(e) is CrumpleZone:
         start, n = tabs.add(e.S[l], e.F[l], e.slope[l])
         return [float(CRUMPLE_ZONE), float(start), float(n), e.s1[l], e.s_end[l], e.ku[l], e.kus[l]]
+    if type(e) is ScrewCoupling:
+        m = e.F.last[l] + 2
+        start, n = tabs.add(e.F.x[l, :m], e.F.y[l, :m], e.F.slope[l, : m - 1])
+        return [float(SCREW_COUPLING), float(start), float(n), e.fb[l]]
+    if type(e) is Rubber:
+        m = e.tab.last[l] + 2
+        start, n = tabs.add(e.tab.x[l, :m], e.tab.y[l, :m], e.tab.slope[l, : m - 1])
+        deg = e.a.shape[1]
+        return [float(RUBBER), float(e.kind[l]), e.T[l], e.ks[l], e.psi[l], e.vt[l], e.lam[l], e.pf[l], e.pu[l], e.pn[l],
+                float(start), float(n), float(deg), *[float(a) for a in e.a[l]]]
     return None
+
+
+def _member_leaf(member, l: int, tabs: _Tables):
+    """The block of instance ``l`` of a ``buffers.composite.Member`` (one element per instance)."""
+    part = member.parts[member.part_of[l]]
+    return _leaf_block(part.elem, int(member.local[l]), tabs)
 
 
 def _slot_block(slot, i: int, tabs: _Tables, nested: bool):
@@ -107,6 +127,9 @@ def _part_block(e, l: int, tabs: _Tables, nested: bool = False):
     if type(e) is Anticlimber and not nested:
         sub = _slot_block(e.sub, l, tabs, nested=True)
         return None if sub is None else [float(ANTICLIMBER), e.gap[l], float(e.sub.n_guards), *sub]
+    if type(e) is SideBuffers and not nested:
+        one = _member_leaf(e.one, l, tabs)
+        return None if one is None else [float(SIDE_BUFFERS), e.np[l], *one]
     return _leaf_block(e, l, tabs)
 
 
@@ -140,7 +163,8 @@ def _crash(e, tabs: _Tables):
 
 
 _ELEMENTS = {FrictionReal: _friction_real, Spring: _spring, FrictionTheoretical: _friction_theoretical,
-             CouplerStack: _crash, CrumpleZone: _crash, Anticlimber: _crash, Parallel: _crash}
+             CouplerStack: _crash, CrumpleZone: _crash, Anticlimber: _crash, Parallel: _crash,
+             ScrewCoupling: _crash, Rubber: _crash, SideBuffers: _crash}
 
 
 def lower(system):
