@@ -235,10 +235,10 @@ class RerunRecorder:
         """Send the buffered events as one batch of rows (a long freight run has tens of thousands)."""
         if not self._ev:
             return
-        t, text, level = zip(*self._ev)
+        ev, self._ev = self._ev, []
+        t, text, level = zip(*ev)
         self.rec.send_columns("events", indexes=[rr.TimeColumn(TIMELINE, duration=_ns(np.array(t)))],
                               columns=rr.TextLog.columns(text=list(text), level=list(level)))
-        self._ev = []
 
     def finish(self, status: str, reason: str = "") -> None:
         if self._finished:
@@ -267,6 +267,8 @@ class RerunRecorder:
     # -- internals -----------------------------------------------------------------------
 
     def _add(self, s: Sample, w: Window | None) -> None:
+        if self._r >= self._rows:  # full: a flush was interrupted (Ctrl-C) before it emptied the block
+            self._flush()
         r = self._r
         self._T[r] = s.t
         self._X[r] = s.x
@@ -292,6 +294,7 @@ class RerunRecorder:
         r = self._r
         if r == 0:
             return
+        self._r = 0  # first, so that an interrupted flush never leaves the block marked full
         rec = self.rec
         n, m = self._n, self._m
         idx = [rr.TimeColumn(TIMELINE, duration=_ns(self._T[:r]))]
@@ -328,4 +331,3 @@ class RerunRecorder:
         rec.send_columns("plots/speed", indexes=idx, columns=rr.Scalars.columns(scalars=self._V[:r].copy()))
         rec.send_columns("plots/accel", indexes=idx, columns=rr.Scalars.columns(scalars=self._A[:r].copy()))
         rec.send_columns("plots/energy", indexes=idx, columns=rr.Scalars.columns(scalars=self._E[:r].copy()))
-        self._r = 0

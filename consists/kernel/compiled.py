@@ -3,6 +3,8 @@
 kernel's arrays after every reset (``sync``)."""
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from buffers.base import Element
@@ -11,6 +13,26 @@ from consists.system import Aux, TrainSystem
 from .lower import schedule_segments
 from .rhs import evaluate as _evaluate
 from .solver import A, B, C, E, PD, dense, flip_thetas, locate, step, track_peaks
+
+
+def _interruptible(method):
+    """Ctrl-C while numba boxes a compiled function's results surfaces as a ``SystemError`` caused by
+    the ``KeyboardInterrupt``; turn it back into the interrupt, which callers handle (exit 130, logs
+    closed and marked incomplete)."""
+
+    @functools.wraps(method)
+    def call(*args, **kwargs):
+        try:
+            return method(*args, **kwargs)
+        except SystemError as exc:
+            cause = exc
+            while cause is not None:
+                if isinstance(cause, KeyboardInterrupt):
+                    raise KeyboardInterrupt() from exc
+                cause = cause.__cause__ or cause.__context__
+            raise
+
+    return call
 
 
 class _Cache(dict):
@@ -95,27 +117,34 @@ class CompiledSystem:
         return Aux(t, out[2], out[3], out[1], out[13], out[14], out[15], _Cache(self.ranges, out), out[4],
                    out[5], y[:n], y[n : 2 * n], out[6], self.stuck, g=out[7])
 
-    # --- what the integrator calls ----------------------------------------------------------------
+    # --- what the integrator calls (each a call into compiled code) -------------------------------
+    @_interruptible
     def evaluate(self, t: float, y: np.ndarray):
         self.sync()
         out = _evaluate(t, y, self.P, self.D)
         return out[0], self._aux(t, y, out)
 
+    @_interruptible
     def step(self, t, y, dy, h, sc, rtol):
         self.sync()
         y1, K, err, out = step(t, y, dy, h, sc, rtol, self.sys.n, self.P, self.D, A, B, C, E)
         return y1, K, err, self._aux(t + h, y1, out)
 
+    @_interruptible
     def locate(self, t0, y0, K, h, g0, g1, cand, tol):
         self.sync()
         th, yb, out, fired, n_eval = locate(t0, y0, K, h, g0, g1, cand.astype(np.int64), tol, self.P, self.D, PD)
         return th, yb, self._aux(t0 + th * h, yb, out), cand[fired], n_eval
 
+    @_interruptible
     def dense(self, y0, K, h, theta):
         return dense(y0, K, h, theta, PD)
 
-    flip_thetas = staticmethod(flip_thetas)
+    @_interruptible
+    def flip_thetas(self, y0r, Q, h, fa, theta_end, nj):
+        return flip_thetas(y0r, Q, h, fa, theta_end, nj)
 
+    @_interruptible
     def track_peaks(self, aux, peak_c, t_c, peak_t, t_t, stroke):
         c = self.sys.conns
         track_peaks(aux.t, aux.S, aux.d, c.side, c.off_c, c.off_t, peak_c, t_c, peak_t, t_t, stroke)
