@@ -17,6 +17,8 @@ Block layouts (offsets from the block start ``o``):
 * screw coupling (15): its table start and length, the breaking load (``buffers/screw_coupling.py``);
 * rubber (16): curve form (0 polynomial, 1 power, 2 table), ``T, k_solid, psi, v_t, lambda``, power law
   ``F_ref, u_ref, n``, table start and length, polynomial degree and coefficients (``buffers/rubber.py``);
+* hydraulic (17): ``T, k_solid, F0, k, gas, L, n, q, u_pre``, orifice-area table start, length and last
+  stroke (``buffers/hydraulic.py``);
 * side-buffer pair (14): ``n_parallel``, then one buffer's block (``buffers/side_buffers.py``);
 * empty slot (0);
 * anticlimber (12): ``gap``, the structure's guard count, the structure's block (``crash/anticlimber.py``);
@@ -30,6 +32,7 @@ from numba import njit
 from .elements import NEVER, SPRING, spring, table
 
 EMPTY, COUPLER_STACK, CRUMPLE_ZONE, ANTICLIMBER, PARALLEL, SIDE_BUFFERS, SCREW_COUPLING, RUBBER = 0, 10, 11, 12, 13, 14, 15, 16
+HYDRAULIC = 17
 BIG = 1e6  # crash._parts.BIG
 CS_ELASTIC, CS_CRUSHING, CS_EXHAUSTED, CS_SHEARED = 0, 1, 2, 3
 CS_EPS = 1e-10  # crash.coupler_stack._EPS
@@ -123,7 +126,23 @@ def _rubber_force(pf, i, o, u, w, tx, ty):
     return fl * (1 - psi * (1 - beta) + lam * w) + ks * max(u - T, 0.0)
 
 
-# --- leaves: spring, stack, zone, screw coupling, rubber, empty ------------------------------------
+@njit(cache=True, inline="always")
+def _hydraulic_force(pf, i, o, u, w, tx, ty):
+    T, ks, f0, k, gas, L, n, q, u_pre = (pf[i, o + 1], pf[i, o + 2], pf[i, o + 3], pf[i, o + 4], pf[i, o + 5],
+                                         pf[i, o + 6], pf[i, o + 7], pf[i, o + 8], pf[i, o + 9])
+    ue = max(min(u, T), 0.0)
+    if ue < u_pre:
+        f_el = ks * ue
+    elif gas > 0:
+        f_el = f0 * (L / max(L - ue, 1e-9 * L)) ** n
+    else:
+        f_el = f0 + k * ue
+    ao = table(tx, ty, int(pf[i, o + 10]), int(pf[i, o + 11]), min(max(min(u, T), 0.0), pf[i, o + 12]))
+    wp = max(w, 0.0)
+    return f_el + q / ao**2 * wp * wp + ks * max(u - T, 0.0)
+
+
+# --- leaves: spring, stack, zone, screw coupling, rubber, hydraulic, empty -------------------------
 @njit(cache=True)
 def leaf_force(pf, i, o, z, zo, u, w, tx, ty, scratch):
     kind = pf[i, o]
@@ -137,6 +156,8 @@ def leaf_force(pf, i, o, z, zo, u, w, tx, ty, scratch):
         return table(tx, ty, int(pf[i, o + 1]), int(pf[i, o + 2]), max(u, 0.0))
     if kind == RUBBER:
         return _rubber_force(pf, i, o, u, w, tx, ty)
+    if kind == HYDRAULIC:
+        return _hydraulic_force(pf, i, o, u, w, tx, ty)
     return 0.0
 
 
@@ -151,6 +172,8 @@ def leaf_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty):
         g[go] = pf[i, o + 4] - u if z[i, zo] == 1 else u - pf[i, o + 4]
     elif kind == RUBBER:  # SolidStopModes at the travel
         g[go] = pf[i, o + 2] - u if z[i, zo] == 1 else u - pf[i, o + 2]
+    elif kind == HYDRAULIC:
+        g[go] = pf[i, o + 1] - u if z[i, zo] == 1 else u - pf[i, o + 1]
     elif kind == SCREW_COUPLING:  # overload: the elastic force against the breaking load
         fe = table(tx, ty, int(pf[i, o + 1]), int(pf[i, o + 2]), max(u, 0.0))
         g[go] = pf[i, o + 3] - fe if z[i, zo] == 1 else fe - pf[i, o + 3]
@@ -163,7 +186,7 @@ def leaf_rest(pf, i, o, z, zo):
         return BIG if z[i, zo] == CS_SHEARED else z[i, zo + 1]
     if kind == CRUMPLE_ZONE:
         return z[i, zo + 3]
-    if kind == SPRING or kind == SCREW_COUPLING or kind == RUBBER:
+    if kind == SPRING or kind == SCREW_COUPLING or kind == RUBBER or kind == HYDRAULIC:
         return 0.0
     return BIG  # an empty slot
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from buffers.friction_real import FrictionReal
 from buffers.friction_theoretical import FrictionTheoretical
+from buffers.hydraulic import Hydraulic
 from buffers.rubber import Rubber
 from buffers.screw_coupling import ScrewCoupling
 from buffers.side_buffers import SideBuffers
@@ -37,8 +38,8 @@ from crash.coupler_stack import CouplerStack
 from crash.crumple_zone import CrumpleZone
 from crash.parallel import Parallel
 
-from .composites import (ANTICLIMBER, COUPLER_STACK, CRUMPLE_ZONE, EMPTY, PARALLEL, RUBBER, SCREW_COUPLING,
-                         SIDE_BUFFERS)
+from .composites import (ANTICLIMBER, COUPLER_STACK, CRUMPLE_ZONE, EMPTY, HYDRAULIC, PARALLEL, RUBBER,
+                         SCREW_COUPLING, SIDE_BUFFERS)
 from .elements import FRICTION_REAL, FRICTION_THEORETICAL, SPRING, TREE
 
 _EXT_KINDS = (RunningResistance, PneumaticBrakes, GradeForce, CurveResistance, Traction, DynamicBrake)
@@ -107,6 +108,11 @@ def _leaf_block(e, l: int, tabs: _Tables):
         deg = e.a.shape[1]
         return [float(RUBBER), float(e.kind[l]), e.T[l], e.ks[l], e.psi[l], e.vt[l], e.lam[l], e.pf[l], e.pu[l], e.pn[l],
                 float(start), float(n), float(deg), *[float(a) for a in e.a[l]]]
+    if type(e) is Hydraulic:
+        m = e.Ao.last[l] + 2
+        start, n = tabs.add(e.Ao.x[l, :m], e.Ao.y[l, :m], e.Ao.slope[l, : m - 1])
+        return [float(HYDRAULIC), e.T[l], e.ks[l], e.f0[l], e.k[l], float(e.gas[l]), e.L[l], e.nexp[l], e.q[l],
+                e.u_pre[l], float(start), float(n), float(e.Ao.x[l, e.Ao.last[l] + 1])]
     return None
 
 
@@ -164,7 +170,7 @@ def _crash(e, tabs: _Tables):
 
 _ELEMENTS = {FrictionReal: _friction_real, Spring: _spring, FrictionTheoretical: _friction_theoretical,
              CouplerStack: _crash, CrumpleZone: _crash, Anticlimber: _crash, Parallel: _crash,
-             ScrewCoupling: _crash, Rubber: _crash, SideBuffers: _crash}
+             ScrewCoupling: _crash, Rubber: _crash, SideBuffers: _crash, Hydraulic: _crash}
 
 
 def lower(system):

@@ -110,7 +110,23 @@ def side_buffer_impact(buffer: str = "en15551-a") -> dict:
     }
 
 
+def hydraulic_impact(gear: str = "eocc-hydraulic") -> dict:
+    """End-of-car cushioning units: a cut into a standing rake (orifice damping, return spring). No
+    brakes: the hold/slip sequence of braked cars is tolerance-sensitive (docs/performance.md)."""
+    from buffers.hydraulic import Hydraulic
+
+    doc = example("shunting_impact.toml", 1.2)  # the first impact (the rake then runs on for seconds)
+    doc.pop("forces", None)
+    doc["gears"] = {"gas_unit": Hydraulic.examples()[1].model_dump(),
+                    "metered": Hydraulic.examples()[2].model_dump()}
+    for vt in doc["vehicles"].values():
+        vt["gear"] = gear
+    return doc
+
+
 def _systems():
+    yield "hydraulic, catalog", hydraulic_impact()
+    yield "hydraulic, gas spring", hydraulic_impact("gas_unit")
     yield "uic freight", uic_freight(6)
     yield "side-buffer impact", side_buffer_impact()
     yield "sprung side buffers", side_buffer_impact("sprung_pair")
@@ -192,11 +208,14 @@ def _both(doc):
 @pytest.mark.parametrize("doc", [example("two_car_impact.toml"), example("shunting_impact.toml"),
                                  example("rescue_braking.toml"), example("freight_emergency_braking.toml", 14.0),
                                  aar_freight(), hilly_real_gears(), sprung_impact(), traction_then_dynamic_brake(),
-                                 uic_freight(), side_buffer_impact(), side_buffer_impact("sprung_pair")],
+                                 uic_freight(), side_buffer_impact(), side_buffer_impact("sprung_pair"),
+                                 hydraulic_impact("gas_unit"), hydraulic_impact("metered")],
                          ids=["two_car_impact", "shunting_impact", "rescue_braking", "freight_emergency", "aar_freight",
                               "hilly_real", "sprung_impact", "traction_dynamic_brake", "uic_freight",
-                              "side_buffer_impact", "sprung_side_buffers"])
+                              "side_buffer_impact", "sprung_side_buffers", "hydraulic_gas", "hydraulic_metered"])
 def test_runs_equal_the_reference(doc):
+    # (The catalog EOCC unit is compared per evaluation only: its peak is a spike between samples, and
+    # both paths scatter by ~0.3 % around it at any tolerance, 100x tighter included.)
     k, r = _both(doc)
     assert k["status"] == r["status"] == "complete"
     assert k["solver"]["kernel"] == "compiled" and r["solver"]["kernel"].startswith("reference")
