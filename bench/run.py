@@ -144,10 +144,23 @@ def _baselines(doc: dict, t_base: float, wall_short: float) -> dict:
     return out
 
 
-def bench_pb1(quick: bool) -> dict:
-    doc = pb1_doc(quick)
+def _both_paths(doc: dict):
+    """The run on the default (compiled) path, and the figures of the same run on the numpy path."""
     result, system, wall = _run(doc)
     ref, _, wall_ref = _run(doc, kernel="reference")
+    figures = {"kernel": result.kernel, "reference_path_wall_s": wall_ref, "compiled_vs_reference": wall_ref / wall,
+               "reference_path_peak_change_pct": 100 * abs(_peak(ref) - _peak(result)) / _peak(ref)}
+    return result, system, wall, figures
+
+
+def _counts(result) -> dict:
+    return {"events": len(result.events), "steps": result.counters["steps"],
+            "evaluations": result.counters["evaluations"]}
+
+
+def bench_pb1(quick: bool) -> dict:
+    doc = pb1_doc(quick)
+    result, system, wall, paths = _both_paths(doc)
     t_base = 0.5 if quick else 2.0
     short = copy.deepcopy(doc)
     short["run"]["t_end_s"] = t_base
@@ -155,34 +168,27 @@ def bench_pb1(quick: bool) -> dict:
     base = _baselines(doc, t_base, wall_short)
     v = system.split(result.y)[1]
     return {
-        "name": "PB1 freight braking", "vehicles": system.n, "kernel": result.kernel, "wall_s": wall,
-        "sim_s": result.t_end_s, "rtf": result.t_end_s / wall,
-        "reference_path_wall_s": wall_ref, "compiled_vs_reference": wall_ref / wall,
-        "reference_path_peak_change_pct": 100 * abs(_peak(ref) - _peak(result)) / _peak(ref),
+        "name": "PB1 freight braking", "vehicles": system.n, "wall_s": wall, "sim_s": result.t_end_s,
+        "rtf": result.t_end_s / wall, **paths,
         "baseline": f"solve_ivp RK45, no events, first {t_base} s", "baseline_wall_s": base["baseline_numpy_rhs_wall_s"],
         "speedup_per_sim_s": (base["baseline_numpy_rhs_wall_s"] / t_base) / (wall / result.t_end_s),
         "speedup_per_sim_s_vs_compiled_rhs": (base["baseline_compiled_rhs_wall_s"] / t_base) / (wall / result.t_end_s),
-        "engine_wall_same_interval_s": wall_short, **base,
-        "events": len(result.events), "steps": result.counters["steps"],
-        "evaluations": result.counters["evaluations"], "max_final_speed_mps": float(np.max(np.abs(v))),
+        "engine_wall_same_interval_s": wall_short, **base, **_counts(result),
+        "max_final_speed_mps": float(np.max(np.abs(v))),
         **_accuracy(doc, result), "peak_rss_mb": _rss_mb(),
     }
 
 
 def bench_pb2(quick: bool) -> dict:
     doc = pb2_doc(quick)
-    result, system, wall = _run(doc)
-    ref, _, wall_ref = _run(doc, kernel="reference")
+    result, system, wall, paths = _both_paths(doc)
     t_base = result.t_end_s
     base = _baselines(doc, t_base, wall)
     return {
-        "name": "PB2 crash (EN 15227 s1 preset)", "vehicles": system.n, "kernel": result.kernel, "wall_s": wall,
-        "sim_s": result.t_end_s, "rtf": result.t_end_s / wall,
-        "reference_path_wall_s": wall_ref, "compiled_vs_reference": wall_ref / wall,
-        "reference_path_peak_change_pct": 100 * abs(_peak(ref) - _peak(result)) / _peak(ref),
+        "name": "PB2 crash (EN 15227 s1 preset)", "vehicles": system.n, "wall_s": wall, "sim_s": result.t_end_s,
+        "rtf": result.t_end_s / wall, **paths,
         "baseline": f"solve_ivp RK45, no events, {t_base} s", "baseline_wall_s": base["baseline_numpy_rhs_wall_s"],
-        "speedup_per_sim_s": base["baseline_numpy_rhs_wall_s"] / wall, **base, "events": len(result.events),
-        "steps": result.counters["steps"], "evaluations": result.counters["evaluations"],
+        "speedup_per_sim_s": base["baseline_numpy_rhs_wall_s"] / wall, **base, **_counts(result),
         **_accuracy(doc, result), "peak_rss_mb": _rss_mb(),
     }
 

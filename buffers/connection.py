@@ -73,6 +73,8 @@ class ConnectionSet:
         self.has_draft = np.array([s.draft is not None and s.contact_kind != "contact" for s in specs], dtype=bool)
         self.coupling_max = np.array([np.nan if s.coupling_max_mps is None else s.coupling_max_mps for s in specs])
         self.coupled = np.zeros(self.m, dtype=bool)
+        self.version = 0  # counts state changes (resets, restores): cached geometry and modes follow it
+        self._modes, self._modes_version = None, None  # mode codes, cached between events
         by_model: dict[str, list] = {}
         # (group key, instance) serving each side of each connection
         self.buff_ref = [None] * self.m
@@ -248,7 +250,7 @@ class ConnectionSet:
 
     def modes(self) -> np.ndarray:
         """Per connection: 0 when the slack is open, else side * (1 + element mode code)."""
-        if getattr(self, "_modes_version", None) == self.version:
+        if self._modes_version == self.version:
             return self._modes.copy()  # modes change only at events
         out = np.zeros(self.m, dtype=int)
         for key in self._keys:
@@ -277,8 +279,6 @@ class ConnectionSet:
             g = self.groups[key]
             c[g.conn] = g.elem.damping_Ns_per_m() / self.scale[g.conn]
         return c
-
-    version = 0
 
     def snapshot(self):
         return (self.side.copy(), {k: g.z.copy() for k, g in self.groups.items()},

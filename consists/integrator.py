@@ -7,10 +7,10 @@ Dormand-Prince pair and its 4th-order dense output: Dormand & Prince (1980), Sha
 Hairer, Norsett & Wanner, *Solving ODEs I*, §II.5.
 
 Event location is a bracketing Illinois (regula falsi) iteration on the earliest crossing of all
-guards at once, to ``event_tol_s`` (default 1e-8 s, the issue asks for better than 1e-5 s). A system
-with a compiled kernel (:mod:`consists.kernel`) does the step and the location in compiled code. Simultaneous events and
-cascades (a lock that is released at once, slack that closes the instant it opens) are applied at
-the same instant until every guard is negative.
+guards at once, to ``event_tol_s`` (default 1e-8 s, the issue asks for better than 1e-5 s).
+Simultaneous events and cascades (a lock that is released at once, slack that closes the instant it
+opens) are applied at the same instant until every guard is negative. A system with a compiled
+kernel (:mod:`consists.kernel`) does the step and the location in compiled code.
 """
 from __future__ import annotations
 

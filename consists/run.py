@@ -35,7 +35,7 @@ def simulate(sc: Scenario, text: str = "", recorder: Recorder | None = None, pro
     try:
         path = attach(system, sc.solver.kernel)
     except KernelUnavailable as exc:
-        raise ScenarioError([("solver.kernel", str(exc).split(": ", 1)[1])]) from None
+        raise ScenarioError([("solver.kernel", str(exc))]) from None
     rec = recorder or NullRecorder()
     rec.start(RunMeta(
         scenario_name=sc.scenario.name, scenario_text=text, body_names=system.body_names,

@@ -92,6 +92,7 @@ class TrainSystem:
         self.m_inertial = np.asarray(inertial_mass_kg, dtype=float)
         self.fixed = ~np.isfinite(self.m_inertial)
         self.minv = np.where(self.fixed, 0.0, 1.0 / np.where(self.fixed, 1.0, self.m_inertial))
+        self._m_moving = np.where(self.fixed, 0.0, self.m_inertial)  # for the kinetic energy
         self.x0 = np.asarray(x0, dtype=float)
         self.v0 = np.where(self.fixed, 0.0, np.asarray(v0, dtype=float))
         self.conns = ConnectionSet(connections)
@@ -239,10 +240,7 @@ class TrainSystem:
 
     # --- energy -------------------------------------------------------------------------------
     def kinetic(self, v: np.ndarray) -> float:
-        m = getattr(self, "_m_finite", None)
-        if m is None:
-            m = self._m_finite = np.where(self.fixed, 0.0, self.m_inertial)  # fixed bodies do not move
-        return float(0.5 * np.dot(m, v * v))
+        return float(0.5 * np.dot(self._m_moving, v * v))  # fixed bodies do not move
 
     def momentum(self, v: np.ndarray) -> float:
         finite = ~self.fixed

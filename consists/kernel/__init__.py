@@ -48,7 +48,8 @@ def _import_compiled():
 
 
 class KernelUnavailable(ValueError):
-    """``solver.kernel = "compiled"`` for a train with a part that has no compiled twin."""
+    """``solver.kernel = "compiled"`` for a train with a part that has no compiled twin (the message is
+    the reason; the scenario field is ``solver.kernel``)."""
 
 
 def attach(system: TrainSystem, mode: str = "auto") -> str:
@@ -65,12 +66,12 @@ def attach(system: TrainSystem, mode: str = "auto") -> str:
         CompiledSystem, lower = _import_compiled()
     except ImportError as exc:
         if mode == "compiled":
-            raise KernelUnavailable(f"solver.kernel: 'compiled' asked for, but numba is not available ({exc})") from None
+            raise KernelUnavailable(f"'compiled' asked for, but numba is not available ({exc})") from None
         return f"reference: numba is not available ({exc})"
     P, why = lower(system)
     if P is None:
         if mode == "compiled":
-            raise KernelUnavailable(f"solver.kernel: 'compiled' asked for, but {why}")
+            raise KernelUnavailable(f"'compiled' asked for, but {why}")
         return f"reference: {why}"
     system.kernel = CompiledSystem(system, P)
     return "compiled"

@@ -7,9 +7,9 @@ import functools
 
 import numpy as np
 
-from buffers.base import Element
 from consists.system import Aux, TrainSystem
 
+from .elements import FRICTION_THEORETICAL
 from .lower import schedule_segments
 from .rhs import evaluate as _evaluate
 from .solver import A, B, C, E, PD, dense, flip_thetas, locate, step, track_peaks
@@ -69,7 +69,10 @@ class CompiledSystem:
         self.traction, self.dynamic_brake = kinds.get("Traction"), kinds.get("DynamicBrake")
         # the dynamic arrays, refilled in place at every sync
         self._zs = [(a, b, conns.groups[k]) for k, (a, b) in self.ranges.items()]
-        self._lockable = [g for g in conns.groups.values() if type(g.elem).rigid is not Element.rigid]
+        # the families with a lockable mode on the compiled path (lowered composites never lock)
+        kinds = P[4][:, 0]
+        self._lockable = [conns.groups[k] for k, (a, b) in self.ranges.items()
+                          if b > a and kinds[a] == FRICTION_THEORETICAL]
         self._side = np.zeros(system.m, dtype=np.int64)
         self._off_t = np.zeros(system.m)
         self._has_draft = np.zeros(system.m, dtype=bool)

@@ -42,6 +42,39 @@ def _throttle(seg, q, t):
     return min(max(c, 0.0), 1.0)
 
 
+@njit(cache=True, inline="always")
+def _instance(kind, i, u, w, z, pf, ik, tx, ty, g, go, active, scratch):
+    """Force of instance ``i`` (clamped at 0, as the connection wrapper clamps it) and its guards into
+    ``g[go:]`` (those of a locked gear are completed after the constraint solve)."""
+    if kind == TREE:
+        f = max(tree_force(pf, i, z, u, w, tx, ty, scratch), 0.0)
+        tree_guards(pf, i, z, u, w, f, g, go, ik[i, 4], active, tx, ty, scratch)
+        return f
+    if kind == FRICTION_REAL:
+        return max(friction_real(i, u, w, z, pf, ik, tx, ty, g, go, active), 0.0)
+    if kind == SPRING:
+        return max(spring(pf, i, 0, z, 0, u, w, g, go, active), 0.0)
+    return max(friction_theoretical(i, u, w, z, pf, g, go, active), 0.0)
+
+
+@njit(cache=True, inline="always")
+def _rest(i, ik, pf, z):
+    """Rest stroke of instance ``i`` (0 when absent or for a family without a permanent set)."""
+    if i < 0 or ik[i, 0] != TREE:
+        return 0.0
+    return tree_rest(pf, i, z)
+
+
+@njit(cache=True, inline="always")
+def _slack_guards(s, d, u, rest_b, rest_d, rest_act, has_buff, has_draft, off_c, off_t, scale):
+    """The connection wrapper's two guards: slack closing on the buff and draft sides while open, slack
+    opening (the engaged element back at its rest stroke) while engaged."""
+    if s == OPEN:
+        return (d - off_c - scale * rest_b if has_buff else NEVER,
+                -d - off_t - scale * rest_d if has_draft else NEVER)
+    return rest_act - u, NEVER
+
+
 @njit(cache=True, error_model="numpy")
 def evaluate(t, y, P, D):
     """One evaluation: ``(dy, S, d, dd, a, F_ext, reaction, g, u, w, f, sgn, active, rigid, lo, hi)``,
@@ -94,35 +127,31 @@ def evaluate(t, y, P, D):
             rest_b[j] = rest
         if role <= 0:
             rest_d[j] = rest
+        # _instance and _rest written out: calling them here makes this loop about 2x slower (measured,
+        # PB1: 11 -> 23 us per evaluation)
         if kind == TREE:
             f = max(tree_force(pf, i, z, u, w, tx, ty, scratch), 0.0)
             tree_guards(pf, i, z, u, w, f, g, ik[i, 3], ik[i, 4], a_, tx, ty, scratch)
         elif kind == FRICTION_REAL:
-            f = friction_real(i, u, w, z, pf, ik, tx, ty, g, ik[i, 3], a_)
+            f = max(friction_real(i, u, w, z, pf, ik, tx, ty, g, ik[i, 3], a_), 0.0)
         elif kind == SPRING:
-            f = spring(pf, i, 0, z, 0, u, w, g, ik[i, 3], a_)
-        else:  # FRICTION_THEORETICAL
-            f = friction_theoretical(i, u, w, z, pf, g, ik[i, 3], a_)
-            if a_ and z[i, 0] == FT_LOCKED:
-                blo, bhi = friction_theoretical_bounds(i, u, pf)
-                rigid[j] = True
-                lo[j] = blo if s > 0 else -bhi
-                hi[j] = bhi if s > 0 else -blo
-        f = max(f, 0.0)
+            f = max(spring(pf, i, 0, z, 0, u, w, g, ik[i, 3], a_), 0.0)
+        else:
+            f = max(friction_theoretical(i, u, w, z, pf, g, ik[i, 3], a_), 0.0)
+        if kind == FRICTION_THEORETICAL and a_ and z[i, 0] == FT_LOCKED:
+            blo, bhi = friction_theoretical_bounds(i, u, pf)
+            rigid[j] = True
+            lo[j] = blo if s > 0 else -bhi
+            hi[j] = bhi if s > 0 else -blo
         iu[i], iw[i], fi[i], sg[i], act[i] = u, w, f, s, a_
         if a_:
             u_act[j] = u
             if not rigid[j]:
                 S[j] = s * f
-    for j in range(m):  # the wrapper's guards: slack closing (buff, draft) or opening
-        if side[j] == OPEN:
-            g[2 * j] = d[j] - off_c[j] - scale[j] * rest_b[j] if has_buff[j] else NEVER
-            g[2 * j + 1] = -d[j] - off_t[j] - scale[j] * rest_d[j] if has_draft[j] else NEVER
-        else:
-            g[2 * j] = rest_act[j] - u_act[j]
-            g[2 * j + 1] = NEVER
+    for j in range(m):
+        g[2 * j], g[2 * j + 1] = _slack_guards(side[j], d[j], u_act[j], rest_b[j], rest_d[j], rest_act[j], has_buff[j],
+                                               has_draft[j], off_c[j], off_t[j], scale[j])
     # external forces, each with its power for the energy account
-    k_ext = ext_pos.size
     Pext = np.zeros(ny - 2 * n - m)
     Fext = np.zeros(n)
     for i in range(n):
@@ -230,15 +259,6 @@ def evaluate(t, y, P, D):
 
 
 @njit(cache=True)
-def _element(kind, i, u, w, z, pf, ik, tx, ty, g, go, active):
-    if kind == FRICTION_REAL:
-        return friction_real(i, u, w, z, pf, ik, tx, ty, g, go, active)
-    if kind == SPRING:
-        return spring(pf, i, 0, z, 0, u, w, g, go, active)
-    return friction_theoretical(i, u, w, z, pf, g, go, active)
-
-
-@njit(cache=True)
 def guard_values(y, cand, P, D):
     """The guards ``cand`` only, from the state alone: ``(values, True)``, or ``(_, False)`` when one of
     them needs the whole train (a held brake's reaction, a locked gear's constraint force). Same
@@ -264,17 +284,13 @@ def guard_values(y, cand, P, D):
         d = (y[rear[j]] - y[front[j]]) - x0d[j]
         s = side[j]
         if i < 0:  # the wrapper's slack guards
-            if s == OPEN:
-                if c == 0:
-                    out[q] = d - off_c[j] - scale[j] * _rest(buff_inst[j], ik, pf, z) if has_buff[j] else NEVER
-                else:
-                    out[q] = -d - off_t[j] - scale[j] * _rest(draft_inst[j], ik, pf, z) if has_draft[j] else NEVER
-            elif c == 0:
-                ia = buff_inst[j] if s > 0 else draft_inst[j]
+            u = rest_act = 0.0
+            if s != OPEN:
                 u = s / scale[j] * (d - (off_c[j] if s > 0 else -off_t[j]))
-                out[q] = _rest(ia, ik, pf, z) - u
-            else:
-                out[q] = NEVER
+                rest_act = _rest(buff_inst[j] if s > 0 else draft_inst[j], ik, pf, z)
+            gw = _slack_guards(s, d, u, _rest(buff_inst[j], ik, pf, z), _rest(draft_inst[j], ik, pf, z), rest_act,
+                               has_buff[j], has_draft[j], off_c[j], off_t[j], scale[j])
+            out[q] = gw[c]
             continue
         role = ik[i, 2]
         a_ = s != OPEN and (role == 0 or role == s)
@@ -287,19 +303,7 @@ def guard_values(y, cand, P, D):
         off = off_c[j] if s > 0 else -off_t[j]
         u = s / scale[j] * (d - off)
         w = s / scale[j] * (y[n + rear[j]] - y[n + front[j]])
-        if kind == TREE:
-            f = max(tree_force(pf, i, z, u, w, tx, ty, scratch), 0.0)
-            tree_guards(pf, i, z, u, w, f, gbuf, 0, ik[i, 4], a_, tx, ty, scratch)
-            out[q] = gbuf[c]
-        else:
-            _element(kind, i, u, w, z, pf, ik, tx, ty, scratch, 0, a_)
-            out[q] = scratch[c]
+        _instance(kind, i, u, w, z, pf, ik, tx, ty, gbuf, 0, a_, scratch)
+        out[q] = gbuf[c]
     return out, True
 
-
-@njit(cache=True)
-def _rest(i, ik, pf, z):
-    """Rest stroke of instance ``i`` (0 when absent or for a family without a permanent set)."""
-    if i < 0 or ik[i, 0] != TREE:
-        return 0.0
-    return tree_rest(pf, i, z)
