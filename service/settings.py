@@ -64,10 +64,6 @@ class Settings(BaseModel):
             raise SettingsError(f"host {self.host!r} is not a loopback address: configure at least one token "
                                 f"(tokens = [...] in the config file or {ENV_PREFIX}TOKENS)")
 
-    @property
-    def db_path(self) -> Path:
-        return self.data_dir / "runs.sqlite"
-
 
 def is_loopback(host: str) -> bool:
     if host == "localhost":

@@ -17,7 +17,7 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from .store import ACTIVE, CANCELLED, COMPLETE, FAILED, INCOMPLETE, Store
 
@@ -92,7 +92,6 @@ class _Slot:
     run_id: str | None = None
     started: float = 0.0
     stop_reason: tuple[str, str] | None = None  # (status, reason) once asked to stop
-    waiters: list = field(default_factory=list)
 
 
 class WorkerPool:
