@@ -10,7 +10,7 @@ from fastapi.responses import HTMLResponse, JSONResponse
 
 from ..settings import Settings
 from ..store import Store
-from ..sweep import SweepQueue
+from ..sweep_queue import SweepQueue
 from ..worker import WorkerPool
 from . import errors
 from .deps import require_token

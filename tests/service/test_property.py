@@ -142,4 +142,4 @@ def test_no_engine_exception_behind_a_422(small_server):
                     assert not unexplained, (path, junk, unexplained)
     assert sent == len(PATHS) * len(CORNERS) and sent > 100
     log = small_server.log.read_text()[len(before):]
-    assert "validation raised" not in log, log[-2000:]  # service/api/routes/runs.py: accept()
+    assert "validation raised" not in log, log[-2000:]  # service/intake.py: accept()

@@ -2,45 +2,23 @@
 from __future__ import annotations
 
 import json
-import logging
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Depends, File, Form, Path, Query, Request, Response, UploadFile
 from fastapi.responses import FileResponse
 
-from drawbar.consists.scenario import ScenarioError, decode, parse_text, validate
+from drawbar.consists.scenario import ScenarioError, decode, parse_text
 
-from ... import limits
+from ...intake import accept, queue_run
 from ...runner import ARTIFACTS
 from ...store import ACTIVE, ID_PATTERN, STATUSES, RunRecord
 from ..deps import PoolDep, SettingsDep, StoreDep
 from ..schemas import MEDIA, ErrorBody, Progress, RunArtifact, RunList, RunStatus, RunSubmit, ValidateResult, iso
 
-log = logging.getLogger("drawbar.service")
-
 router = APIRouter(prefix="/runs", tags=["runs"])
 
 RunId = Annotated[str, Path(pattern=ID_PATTERN, description="run id (32 hex digits)")]
 ERRORS = {404: {"model": ErrorBody}, 422: {"model": ErrorBody}}
-
-
-def accept(data, settings):
-    """Validate a scenario document: the one validator of the CLI and the Python API
-    (``consists.scenario.validate``: schema, ranges, vehicle cap), the service limits, the builder."""
-    from drawbar.consists.builder import check
-
-    try:
-        sc = validate(data)
-    except ScenarioError:
-        raise
-    except Exception as exc:  # noqa: BLE001  (a schema corner the engine does not report as ScenarioError)
-        log.warning("scenario validation raised %s: %s", type(exc).__name__, exc)
-        raise ScenarioError([("", f"the scenario is not valid ({type(exc).__name__}: {exc})")]) from None
-    probs = limits.problems(sc, settings)
-    if probs:
-        raise ScenarioError(probs)
-    system, _ = check(sc)
-    return sc, system
 
 
 async def scenario_body(request: Request) -> dict:
@@ -74,8 +52,7 @@ def status_of(rec: RunRecord, store) -> RunStatus:
 
 
 def _submit(sc, text: str, fmt: str, store, pool) -> RunStatus:
-    rec = pool.submit(lambda: store.create_run(sc.scenario.name, sc.run.t_end_s, text, fmt))
-    return status_of(rec, store)
+    return status_of(queue_run(sc, text, fmt, store, pool), store)
 
 
 @router.post("", status_code=202, response_model=RunStatus, summary="submit a run (scenario as JSON)",

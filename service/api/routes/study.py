@@ -42,7 +42,7 @@ class ModesRequest(BaseModel):
 def modes(body: ModesRequest, settings: SettingsDep) -> dict:
     from drawbar.consists.modal import modes as _modes
 
-    from .runs import accept
+    from ...intake import accept
 
     _, system = accept(body.scenario, settings)
     try:

@@ -8,7 +8,7 @@ from fastapi.responses import FileResponse
 
 from ... import limits
 from ...store import ID_PATTERN, SweepRecord
-from ...sweep import SweepSpec, point_docs
+from ...sweep_spec import SweepSpec, point_docs
 from ..deps import SettingsDep, StoreDep, SweepsDep
 from ..schemas import MEDIA, ErrorBody, SweepArtifact, SweepList, SweepStatus, iso
 
