@@ -35,7 +35,7 @@ register(CatalogEntry(
     description="Elastic-friction absorber as a theoretical two-line characteristic (preload omitted)",
     params=FrictionTheoreticalParams(kL_N_per_m=25.7e6, kU_N_per_m=2.85e6, travel_m=0.11, k_solid_N_per_m=250e6),
     source="loading 25.7 MN/m, unloading 2.85 MN/m, locked 250 MN/m: open LTD code maisvendoo/train "
-           "(draft-gears.md, docs/data-sources.md); travel 110 mm typical",
+           "(docs/physics.md §2, docs/data-sources.md); travel 110 mm typical",
     rated={"travel_m": 0.11},
 ))
 register(CatalogEntry(
@@ -50,7 +50,7 @@ register(CatalogEntry(
     name="spring-buffer-1MN",
     description="Generic coil-spring buffer, 1 MN at 100 mm",
     params=SpringParams(k_N_per_m=10e6, travel_m=0.10, k_solid_N_per_m=200e6),
-    source="illustrative linear spring buffer (draft-gears.md §1); not a specific product",
+    source="illustrative linear spring buffer (docs/physics.md §3.1); not a specific product",
     rated={"travel_m": 0.10, "max_force_N": 1.0e6},
 ))
 
@@ -113,7 +113,7 @@ register(CatalogEntry(
     description="Generic rubber pad draft gear: power-law loading (n = 2.5), 35 % absorption",
     params=RubberParams(curve="power", power_force_N=1.5e6, power_stroke_m=0.07, power_exponent=2.5,
                         absorption_ratio=0.35, transition_speed_mps=0.02, damping_s_per_m=0.1, travel_m=0.07),
-    source="illustrative: curve form and absorption ratio from the ranges of draft-gears.md §4 (n ~ 2..3, "
+    source="illustrative: curve form and absorption ratio from the ranges of docs/physics.md §3.4 (n ~ 2..3, "
            "absorption 0.25..0.45); force and travel not from a product (HM-1/HM-2 data not found, "
            "docs/data-sources.md 1.2)",
     rated={"travel_m": 0.07, "max_force_N": 1.5e6, "capacity_J": 1.5e6 * 0.07 / 3.5},

@@ -1,7 +1,7 @@
 """All connections of a train: slack, the engaged side, gears in series, grouped by model.
 
 A connection joins a front body ``a`` and a rear body ``b``; its stroke ``d = (x_b - x_a) - (x0_b - x0_a)``
-is positive in compression (longitudinal.md). It is built from parts in series:
+is positive in compression (docs/physics.md §1). It is built from parts in series:
 
 * free slack: a band ``-slack_tension_m <= d <= slack_compression_m`` where the force is zero
   (ElastoGap-like: the force is continuous at first contact and the slack never pulls);
@@ -216,7 +216,7 @@ class ConnectionSet:
                 g.elem.engage(gi, g.z)
                 if self.contact_kind[j] == "contact":
                     if k == 0 and not self.coupled[j] and self.draft_ref[j] is not None and dd[j] <= self.coupling_max[j]:
-                        # crash.md stage 1: the couplers meet and couple. From then on the joint is a
+                        # docs/physics.md §6 stage 1: the couplers meet and couple. From then on the joint is a
                         # coupling like any other of the train: its free slack spans the stroke band
                         # [off_c - slack, off_c], so the draft side engages once the faces have pulled
                         # the whole slack out again (tension at d = off_c - slack)

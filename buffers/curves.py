@@ -5,7 +5,7 @@
 * :func:`check_curve` — validation of a (stroke, force) table for pydantic field validators, so a
   bad curve is reported at its field path (``gears.NAME.loading_force_N``).
 * :func:`smoothstep` — the C1 cubic ``3s^2 - 2s^3`` of the velocity-blend transition (TrainDy/UIC
-  formulation, draft-gears.md §3).
+  formulation, docs/physics.md §3.3).
 * :func:`with_ramp` — a preloaded curve reached over a steep initial ramp, so that closing the slack
   onto a preloaded gear gives a continuous force (like ``spring.py``).
 """

@@ -1,4 +1,4 @@
-"""Friction draft gear, real (measured) characteristic (摩擦缓冲器实际特性), draft-gears.md §3.
+"""Friction draft gear, real (measured) characteristic (摩擦缓冲器实际特性), docs/physics.md §3.3.
 
 Tabulated loading ``F_L(u)`` and unloading ``F_U(u)`` curves (piecewise linear, ``F_U <= F_L``), a
 preload ``F0`` added to both and reached over a ramp of stiffness ``k_lock`` (no impulse when the slack
@@ -17,7 +17,7 @@ between the curves in one of the two published formulations:
 
 Optional rate effects, both dissipative: a viscous term ``c w`` and velocity-dependent friction — on
 compression the friction part ``F_L - F_U`` grows by ``gain * w / (w + v_ref)`` (higher force at higher
-stroke rate, draft-gears.md §3: "velocity dependence of friction is part of real").
+stroke rate, docs/physics.md §3.3: friction rises with impact speed).
 """
 from __future__ import annotations
 

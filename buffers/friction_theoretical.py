@@ -1,4 +1,4 @@
-"""Friction buffer, theoretical characteristic (摩擦缓冲器理论特性), draft-gears.md §2.
+"""Friction buffer, theoretical characteristic (摩擦缓冲器理论特性), docs/physics.md §3.2.
 
 Loading ``F = kL u`` while the stroke grows, unloading ``F = kU u`` while it shrinks. At a reversal the
 wedges stick: the gear is *locked* (a rigid mode, not a stiff spring) and carries whatever force the

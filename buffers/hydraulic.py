@@ -1,4 +1,4 @@
-"""Hydraulic buffer / end-of-car cushioning unit (液压缓冲器), draft-gears.md §5.
+"""Hydraulic buffer / end-of-car cushioning unit (液压缓冲器), docs/physics.md §3.5.
 
 Orifice force ``F_o = c w|w|`` on the compression stroke only (``w > 0``; on the return stroke the
 check valve opens and only the return spring acts), with ``c`` given or from the orifice law

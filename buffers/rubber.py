@@ -1,4 +1,4 @@
-"""Rubber pad buffer / elastomer draft gear (橡胶垫式缓冲器), draft-gears.md §4.
+"""Rubber pad buffer / elastomer draft gear (橡胶垫式缓冲器), docs/physics.md §3.4.
 
 Progressive elastic loading curve ``F_L(u)``: a polynomial ``sum a_i u^i``, a power law
 ``F_ref (u/u_ref)^n`` or a table. Hysteresis: the unloading curve is ``F_U = (1 - psi) F_L`` with the

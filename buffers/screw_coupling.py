@@ -2,7 +2,7 @@
 
 One car end: the draw gear spring (preload ``F0``, rate ``k_d``, travel ``T_d``) in series with this end's
 share of the screw link (stiffness ``k_l``; two ends in series give the whole link). Equal force,
-strokes add (draft-gears.md), so the end's characteristic is piecewise linear and elastic:
+strokes add (docs/physics.md §2), so the end's characteristic is piecewise linear and elastic:
 
 * ``F <= F0``: only the link stretches, ``u = F / k_l``;
 * ``F0 < F <= F0 + k_d T_d``: ``u = F / k_l + (F - F0) / k_d``;

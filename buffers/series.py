@@ -1,6 +1,6 @@
 """Two unlike gears in series at one interface (the draft gears of two different cars).
 
-Equal force, strokes add (draft-gears.md): for a total stroke ``u`` the split ``u = u_A + u_B`` solves
+Equal force, strokes add (docs/physics.md §2): for a total stroke ``u`` the split ``u = u_A + u_B`` solves
 ``f_A(u_A) = f_B(u_B)`` — a scalar root of an increasing function, found by a bracketed Illinois
 (regula falsi) iteration each evaluation, so that the composition gives exactly
 ``x(F) = x_A(F) + x_B(F)`` (no averaging of forces or stiffnesses). Each member keeps its own modes

@@ -1,8 +1,8 @@
 """Side-buffer pair (European practice): two identical buffers side by side, acting in compression.
 
 The two buffers of one car end work in parallel: equal stroke, forces add, so the pair gives
-``n_parallel`` times one buffer's force and stored energy (draft-gears.md: "cars with side buffers have
-a pair of side buffers in compression and a screw coupling in tension"). One buffer is any element
+``n_parallel`` times one buffer's force and stored energy (docs/physics.md §2: a car end with side
+buffers has the pair in compression and a screw coupling in tension). One buffer is any element
 model (spring, rubber, hydraulic, a catalog name); the pair is the vehicle's ``buff_gear`` and a screw
 coupling (``screw_coupling``) its ``draft_gear``. Curved-track effects (unequal buffer strokes) are
 outside a longitudinal model.

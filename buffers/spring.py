@@ -1,4 +1,4 @@
-"""Spring buffer (弹簧缓冲器): ``F = F0 + k u`` on loading and unloading alike (draft-gears.md §1).
+"""Spring buffer (弹簧缓冲器): ``F = F0 + k u`` on loading and unloading alike (docs/physics.md §3.1).
 
 The preload ``F0`` is reached over a short initial segment of the solid stiffness (``F = k_solid u``
 until it meets ``F0 + k u``), so that closing the slack onto a preloaded gear gives a steep but

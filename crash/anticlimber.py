@@ -1,5 +1,5 @@
 """Anticlimber: a gap that must close, then contact in compression, loading the structure behind it
-(crash.md, stage 5: after the coupler has been pushed back, the anticlimbers engage so that one car
+(docs/physics.md §6, stage 5: after the coupler has been pushed back, the anticlimbers engage so that one car
 cannot override the other, and the end structure / crumple zone takes the force).
 
 ``gap_m`` is this end's share of the distance between the anticlimber faces when the couplers touch.

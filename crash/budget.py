@@ -1,11 +1,11 @@
-"""Energy budget of a collision (crash.md, "Budget every run"): where the initial kinetic energy went.
+"""Energy budget of a collision (docs/physics.md §6, "Budget"): where the initial kinetic energy went.
 
 ``KE0 + W_ext = KE + sum(stored) + sum(dissipated)``: the integrator integrates each connection's work,
 the elements give stored energy and — for crash elements — their dissipation as a state function of
 their crush (tube ``Fp p``, crumple zone area minus elastic part, energy lost at shear-off), so every
 interface is split by element and checked against its integrated work. Per car: mean and peak
 deceleration over the collision pulse (5 g criterion for the survival space, EN 15227 scenarios 1-2,
-crash.md: a preset criterion, verify before quoting); per zone: crush used versus available and crush
+docs/data-sources.md §3.1: a preset criterion, verify before quoting); per zone: crush used versus available and crush
 beyond the zone (survival space); the stage timeline of every interface.
 
 :func:`energy_budget` builds the dict (``summary.json`` key ``energy_budget``); the files

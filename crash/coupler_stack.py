@@ -1,7 +1,7 @@
-"""Coupler energy-absorber stack: reversible gear + deformation tube + shear-off, in series (crash.md,
+"""Coupler energy-absorber stack: reversible gear + deformation tube + shear-off, in series (docs/physics.md §6,
 stages 2 and 3; Lu 2011 ch. 6 §6).
 
-The three parts carry the same force and their strokes add (draft-gears.md: units in series). The gear
+The three parts carry the same force and their strokes add (docs/physics.md §2: units in series). The gear
 is a linear spring with a travel after which it goes solid; the tube is elastic-perfectly-plastic
 (``deformation_tube``) with a crush stroke; the shear-off device is rigid until the force reaches its
 shear force and from then on the coupler is pushed back out of the load path and carries nothing.

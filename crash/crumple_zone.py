@@ -1,5 +1,5 @@
 """Crumple zone (carbody end structure): tabulated force-crush curve, irreversible, elastic unloading
-(crash.md, stage 6).
+(docs/physics.md §6, stage 6).
 
 Loading follows the envelope ``F_env(s)`` given as points ``(crush_m, force_N)`` (piecewise linear, from
 ``(0, 0)``; typically an initial peak, then a plateau). Any reversal unloads elastically at

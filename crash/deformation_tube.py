@@ -1,4 +1,4 @@
-"""Deformation tube / crush element: elastic-perfectly-plastic (crash.md, stage 2).
+"""Deformation tube / crush element: elastic-perfectly-plastic (docs/physics.md §6, stage 2).
 
 Elastic at ``ke`` up to the crush force ``Fp``, then crushes at constant ``Fp`` (irreversible plastic
 set), unloads elastically at ``ke`` from wherever it stopped. ``ke = inf`` gives a rigid-plastic

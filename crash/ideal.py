@@ -1,4 +1,4 @@
-"""Ideal collision resistance characteristic (crash.md): rectangular force-crush curves whose force levels
+"""Ideal collision resistance characteristic (docs/physics.md §6): rectangular force-crush curves whose force levels
 step up going away from the collision interface, so the zones crush interface by interface.
 
 Levels. Train A (moving, leading car first) meets train B (standing, facing car first) or a rigid wall.
@@ -7,12 +7,12 @@ Level 1 is the collision interface; level ``k >= 2`` holds the interfaces ``A_{k
 
 Force levels. While level ``k`` crushes at ``F_k`` the cars behind it move as a rigid block, so the next
 interface carries the share ``F_k (M - m_1..m_k)/(M - m_1..m_{k-1})`` of the train's mass behind it
-(crash.md's static condition ``F_{k+1} > F_k (n-k)/(n-k+1)`` for identical cars). The elastic wave and
+(the static condition of docs/physics.md §6, ``F_{k+1} > F_k (n-k)/(n-k+1)`` for identical cars). The elastic wave and
 the jolt when a zone runs solid overshoot that static share, so the design steps up by a dynamic
 factor: ``F_{k+1} = max(step, dynamic_factor * static ratio) * F_k``.
 
 Energy and stroke. The energy to absorb is ``1/2 mu v^2`` (``mu`` the reduced mass of the two trains,
-the train's mass against a wall; plastic impact, crash.md). The levels take it in order: each level
+the train's mass against a wall; plastic impact, docs/physics.md §6). The levels take it in order: each level
 ``k`` provides ``n_k F_k s`` (``n_k`` interfaces, zone stroke ``s``) until the total is reached; the
 last level needed gets just the stroke still required. :func:`crush_order` reads a simulation's event
 log and reports where the designed order breaks (dynamic overshoot): the verification by simulation.

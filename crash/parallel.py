@@ -1,5 +1,5 @@
 """Parallel composite: load paths side by side at one vehicle end, e.g. the coupler stack in parallel
-with the anticlimber and crumple zone (crash.md, stages 2 to 6).
+with the anticlimber and crumple zone (docs/physics.md §6, stages 2 to 6).
 
 All paths see the same stroke and their forces add. Each path keeps its own gap and modes (an
 ``anticlimber`` is open until its gap closes; a sheared ``coupler_stack`` carries nothing). A rigid

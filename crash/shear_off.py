@@ -1,5 +1,5 @@
 """Shear-off device on its own: a stiff elastic link (the coupler's bracket) that releases for good when
-its force reaches the shear force (crash.md, stage 3). After release it carries nothing, whatever the
+its force reaches the shear force (docs/physics.md §6, stage 3). After release it carries nothing, whatever the
 stroke: the coupler is pushed back out of the load path. The elastic energy held at release,
 ``Fs^2/(2k)``, is lost with the fracture (counted as dissipated). In a coupler the full stack
 ``coupler_stack`` (gear + tube + shear-off) is usually what is wanted.

@@ -1,5 +1,5 @@
 """Grade force ``-m g i / 1000`` (per-mille grade ``i``, rising in the travel direction; small-angle
-form of ``m g sin(theta)``, longitudinal.md), each vehicle on its own stretch of the profile.
+form of ``m g sin(theta)``, docs/physics.md §4.2), each vehicle on its own stretch of the profile.
 
 The grade a vehicle sees is the mean of the piecewise-constant profile over its length, so the force
 changes continuously while it runs over a change of grade (its mass is spread along it).

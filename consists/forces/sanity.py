@@ -1,6 +1,6 @@
 """Physics sanity of a valid scenario: warnings (path, message) for values outside typical ranges.
 
-Ranges are the typical figures of shared/domain/longitudinal.md and docs/data-sources.md §2 (none is
+Ranges are the typical figures of docs/physics.md §4 and docs/data-sources.md §2 (none is
 normative): a warning asks the user to check a number, it does not refuse the scenario.
 """
 from __future__ import annotations
@@ -11,7 +11,7 @@ from .common import G_MPS2
 
 NBR_RANGE = (0.05, 0.35)  # net braking ratio: AAR loaded ~0.065..0.10, P70 0.173..0.22, up to ~0.30
 DECEL_RATIO_MAX = 0.25  # brake force / weight above ~adhesion: wheels would slide
-BUILD_UP_RANGE_S = (1.0, 40.0)  # freight 3..10 s (longitudinal.md), UIC G filling 18..30 s (verify)
+BUILD_UP_RANGE_S = (1.0, 40.0)  # freight 3..10 s (docs/physics.md §4.5), UIC G filling 18..30 s (verify)
 PROPAGATION_RANGE_MPS = (100.0, 350.0)  # 152 service .. 274 emergency (data-sources §2.4)
 ADHESION_RANGE = (0.15, 0.45)  # 0.25..0.35 typical, HXD1 0.39 at start
 DAVIS_A_RANGE_N_PER_KN = (0.3, 3.0)  # 0.9..1.1 N/kN for loaded freight cars (§2.3)

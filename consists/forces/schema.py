@@ -67,7 +67,7 @@ class _Curve(_Strict):
 
 
 class Traction(_Curve):
-    """Tractive effort ``F = min(c(t) min(F_curve(v), P / v), mu m g)`` forward (longitudinal.md)."""
+    """Tractive effort ``F = min(c(t) min(F_curve(v), P / v), mu m g)`` forward (docs/physics.md §4.4)."""
 
     tractive_effort: list[SpeedForce] = Field(min_length=1, description="curve F(v), linear between points")
     power_W: Num | None = Field(None, gt=0, le=5e7, description="power limit at the rail")

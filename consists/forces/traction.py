@@ -1,7 +1,7 @@
 """Locomotive traction: ``F = min(c(t) min(F_curve(|v|), P / |v|), mu_a m g)`` in the travel direction.
 
 ``F_curve`` is the tractive-effort curve (linear between points), ``P`` the power at the rail, ``mu_a``
-the adhesion coefficient (longitudinal.md; e.g. HXD1 700 kN starting at mu = 0.39, 9.6 MW,
+the adhesion coefficient (docs/physics.md §4.4; e.g. HXD1 700 kN starting at mu = 0.39, 9.6 MW,
 docs/data-sources.md §2.2). The throttle ``c(t)`` follows a notch schedule; with ``ramp_N_per_s`` it
 moves between notches at that rate of effort (related to the curve's maximum), as a driver or
 the traction control would (e.g. 20 kN/s in the open LTD code, data-sources §2.2).

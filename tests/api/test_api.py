@@ -163,7 +163,7 @@ def test_sweep_on_an_in_process_cluster():
         one = drawbar.run(sc.replace({"consists[1].speed_kmh": row["consists[1].speed_kmh"],
                                       "vehicles.wagon.mass_kg": row["vehicles.wagon.mass_kg"]}))
         assert row["peak_compression_N"] == pytest.approx(one.connections["max_compression_N"].max(), rel=1e-12)
-        # verification.md V2: peak = v sqrt(mu k_L / 2), mu = m/2 (two equal wagons), k_L of one gear
+        # docs/verification.md V2: peak = v sqrt(mu k_L / 2), mu = m/2 (two equal wagons), k_L of one gear
         v, m = row["consists[1].speed_kmh"] / 3.6, row["vehicles.wagon.mass_kg"]
         assert row["peak_compression_N"] == pytest.approx(v * np.sqrt(m / 2 * GEAR["kL_N_per_m"] / 2), rel=1e-5)
 

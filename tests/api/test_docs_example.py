@@ -122,7 +122,7 @@ def test_energy_account_over_time(ns, cli_run):
 
 
 def test_replace_scales_the_peak_with_speed(ns):
-    # verification.md V2: friction gear without slack, peak force = v sqrt(mu k_L / 2) is linear in v
+    # docs/verification.md V2: friction gear without slack, peak force = v sqrt(mu k_L / 2) is linear in v
     assert ns["ratio"] == pytest.approx(10.8 / 7.2, rel=1e-6)
     assert ns["faster"].scenario.consists[1].speed_kmh == 10.8
     assert ns["sc"].consists[1].speed_kmh == 7.2  # the original is unchanged

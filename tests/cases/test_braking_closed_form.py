@@ -1,4 +1,4 @@
-"""V8 (verification.md): one car braked by a constant force B stops after m v^2 / (2B) and stays
+"""V8 (docs/verification.md): one car braked by a constant force B stops after m v^2 / (2B) and stays
 stopped; brake build-up, static friction on a grade, and propagation delay against closed forms.
 
 Checked on the motion itself (positions, speeds, stopping times read from the trajectory), not on the

@@ -1,4 +1,4 @@
-"""The physics a reviewer expects of the chapter-6 cases (longitudinal.md), each against numbers the
+"""The physics a reviewer expects of the chapter-6 cases (docs/physics.md §5), each against numbers the
 code does not produce itself: the quasi-static inertia of the vehicles behind a coupling, closed-form
 impact peaks (V1/V2), and comparisons between variants of the same train."""
 import math
@@ -110,7 +110,7 @@ def test_long_train_propagation_delay_raises_peak_compression_over_ecp():
                                       ({"model": "friction_theoretical", "kL_N_per_m": 20e6, "kU_N_per_m": 5e6}, "kL_N_per_m")])
 def test_shunting_impact_one_car_standing_cut_matches_v1_v2(gear, key, rel):
     """An impact case with brake equipment on board but released and a coupling gap: the peak is
-    the closed form v sqrt(k mu) of V1 / V2 (verification.md)."""
+    the closed form v sqrt(k mu) of V1 / V2 (docs/verification.md)."""
     m1, m2, v = 80e3, 60e3, 2.0
     d = pair_doc(gear, m1, m2, v, t_end=1.5, slack_m=0.3)
     d["scenario"] = {"name": "impact", "kind": "impact"}

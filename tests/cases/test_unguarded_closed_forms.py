@@ -170,7 +170,7 @@ def test_crumple_zone_accounting_with_survival_space_loaded(kernel):
     """A car into a wall through a crumple zone (ramp to Fp over s1, plateau Fp to s_end) with more
     kinetic energy than the zone's area A_end: the survival line F = Fp + ks (s - s_end) takes the rest,
     A_end + Fp e + ks e^2/2 = m v^2/2 fixes the crush beyond e; unloading at max(ku, ks) = ks returns
-    F_max^2/(2 ks) as rebound energy and the zone keeps A(s_max) - F_max^2/(2 ks) (crash.md)."""
+    F_max^2/(2 ks) as rebound energy and the zone keeps A(s_max) - F_max^2/(2 ks) (docs/verification.md)."""
     m, v, s1, s_end, Fp, ku, ks = 20e3, 3.5, 0.01, 0.2, 400e3, 60e6, 100e6
     zone = {"model": "crumple_zone", "crush_m": [s1, s_end], "force_N": [Fp, Fp],
             "unloading_stiffness_N_per_m": ku, "survival_stiffness_N_per_m": ks}

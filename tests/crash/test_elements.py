@@ -1,5 +1,5 @@
 """Crash elements against closed forms, one car into a rigid wall (public API: scenario dict in, summary
-and energy budget out). Closed forms from the piecewise-linear laws (crash.md; V3 is the tube alone)."""
+and energy budget out). Closed forms from the piecewise-linear laws (docs/physics.md §6; V3 is the tube alone)."""
 import math
 
 import pytest
@@ -126,7 +126,7 @@ def test_full_end_energy_by_element_matches_integrated_work(v):
 
 
 def test_deceleration_of_a_constant_force_pulse(rel):
-    """One car into a wall through a constant force F: deceleration F/m, pulse m v / F (crash.md)."""
+    """One car into a wall through a constant force F: deceleration F/m, pulse m v / F (docs/physics.md §6)."""
     from drawbar.consists.history import HistoryRecorder
 
     F, v = 1.0e6, 5.0

@@ -1,5 +1,5 @@
 """Ideal collision resistance characteristic: designed stepped levels crush in order, equal strengths do
-not (verified by simulation, not by the static formula: crash.md)."""
+not (verified by simulation, not by the static formula: docs/physics.md §6)."""
 import pytest
 
 from drawbar.crash import ideal
@@ -21,7 +21,7 @@ def test_design_levels_and_energy(design):
     assert abs(absorbed - E) < 1e-6 * E
     forces = [L.force_N for L in design.levels]
     assert forces == sorted(forces) and forces[1] > forces[0]
-    # crash.md static share for identical cars: (n - k)/(n - k + 1), n = 4
+    # docs/physics.md §6 static share for identical cars: (n - k)/(n - k + 1), n = 4
     assert [round(L.static_ratio, 12) for L in design.levels[1:]] == [round(3 / 4, 12), round(2 / 3, 12), 0.5]
     assert [L.interfaces for L in design.levels[:2]] == [["A1|B1"], ["A1|A2", "B1|B2"]]
 

@@ -1,4 +1,4 @@
-"""The collision process of crash.md (Lu 2011 ch. 6 §6) in the event log, two trains, public API."""
+"""The collision process of docs/physics.md §6 (Lu 2011 ch. 6 §6) in the event log, two trains, public API."""
 import numpy as np
 
 from tests.conftest import run_doc

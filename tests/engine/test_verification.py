@@ -1,4 +1,4 @@
-"""Closed-form checks V1, V2, V3, V4, V5, V6 of shared/domain/verification.md through the public API, on
+"""Closed-form checks V1, V2, V3, V4, V5, V6 of docs/verification.md through the public API, on
 every evaluation path that can run the case (``kernel``: compiled and reference)."""
 import math
 

@@ -1,5 +1,5 @@
 """Every shipped example runs to completion, closes its energy balance, and converges: a 10x tighter
-tolerance changes no peak coupler force by more than 0.5 % (verification.md, convergence). Both runs
+tolerance changes no peak coupler force by more than 0.5 % (docs/verification.md, convergence). Both runs
 must complete and close their balance (V6): a tight run that stops early or leaks energy proves nothing."""
 from pathlib import Path
 

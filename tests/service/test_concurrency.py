@@ -1,5 +1,5 @@
 """20 submissions at once all complete with correct results: each peak coupler force equals the closed
-form of two equal masses meeting through linear loading lines (verification.md V2,
+form of two equal masses meeting through linear loading lines (docs/verification.md V2,
 F = v sqrt(mu k), mu = m/2, k = kL/2 for the two gears in series) and the in-process run."""
 from __future__ import annotations
 

@@ -46,7 +46,7 @@ def test_grid_of_100_points_matches_one_by_one(tmp_path):
             assert row[o] == get_path(s, o), (i, o)
     # grid order: the last axis varies fastest
     assert list(csv["vehicles.wagon.mass_kg"][:4]) == MASSES and (csv["consists[1].speed_kmh"][:4] == 1.0).all()
-    # and the physics: peak force v sqrt(mu k) with mu = m/2, k = kL/2 (verification.md V2)
+    # and the physics: peak force v sqrt(mu k) with mu = m/2, k = kL/2 (docs/verification.md V2)
     closed = csv["consists[1].speed_kmh"] / 3.6 * np.sqrt(csv["vehicles.wagon.mass_kg"] / 2 * 10e6)
     assert np.allclose(csv["peak_compression_N"], closed, rtol=2e-3)
     html = (tmp_path / "sw" / "report.html").read_text()
