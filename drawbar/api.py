@@ -165,7 +165,8 @@ _EPS = 1e-9  # the window rule of logs/_decimate.py and consists/history.py
 class _EnergyTrace:
     """Recorder of the train's energy account at each output window's first sample (and the last
     sample), the rows of ``run.mcap``'s ``/energy`` topic: ``balance_error_J`` is
-    ``KE + stored + dissipated - W_ext`` minus its first value (logs/mcap_writer.py)."""
+    its first value of ``KE + stored + dissipated - W_ext`` minus the current one (logs/mcap_writer.py;
+    the sign of ``summary.json``'s ``energy.balance_error_J``)."""
 
     reads_energies_on_receipt = True  # lazy per-connection energies, read here in sample()
 
@@ -186,7 +187,7 @@ class _EnergyTrace:
         e = kin + st + di - ext
         if self._e0 is None:
             self._e0 = e
-        self.rows.append((float(s.t), kin, st, di, ext, e - self._e0))
+        self.rows.append((float(s.t), kin, st, di, ext, self._e0 - e))
 
     def sample(self, s) -> None:
         k = math.floor(s.t * self.rate + _EPS)
