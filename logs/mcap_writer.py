@@ -9,7 +9,8 @@ Topics (details in docs/outputs.md; log time = simulation time in ns; schemas in
 * ``/connections``       ``drawbar.Connections``: per connection (named) force, stroke, rate, mode and the
   window extremes of the decimation rule (:mod:`logs._decimate`);
 * ``/connections/energy`` ``drawbar.ConnectionEnergies``: per connection stored and dissipated energy;
-* ``/energy``            ``drawbar.Energy``: kinetic energy, connection work, external work, balance error;
+* ``/energy``            ``drawbar.Energy``: kinetic energy, connection work, external work, balance error
+  (``E(first record) - E``, ``E = kinetic + work - external work``: the sign of ``summary.json``);
 * ``/events``            ``foxglove.Log`` (Foxglove's Log panel), one per event, and ``/events/detail``
   ``drawbar.Events``: the same events with their kind, element and exact values, one message per batch
   (the events between two records).
@@ -361,8 +362,9 @@ class McapRecorder:
             st, di = np.asarray(s.stored, float), np.asarray(s.dissipated, float)
             self._add(CONNECTION_ENERGY_TOPIC, ns, self._cenergy.encode(t=t, st=st.sum(), di=di.sum(), s=st, d=di), seq)
             self._with_energy = None
+        # the summary's sign (consists/integrator.py, docs/outputs.md): initial account minus the current one
         self._add(ENERGY_TOPIC, ns, self._energy.encode(t_s=t, kinetic_J=kin, work_J=work, external_work_J=ext,
-                                                        balance_error_J=e - self._e0), seq)
+                                                        balance_error_J=self._e0 - e), seq)
         self._n_records += 1
         if self._dec is not None:
             self._write_events()  # they came after this record's sample, before the next record's

@@ -11,7 +11,8 @@ Entities (timeline ``sim_time``, a duration in simulation seconds); forces in **
 * ``/connections/<name>/force`` ``Scalars``, one entity per connection (name escaped as an entity path
   part): the force, and when decimating the window max and min (:mod:`logs._decimate`), so no peak is lost.
 * ``/plots/speed``, ``/plots/accel`` one series per body; ``/plots/energy`` kinetic, connection work,
-  external work, balance error (kJ); ``/plots/energy_split`` stored and dissipated (kJ) at a bounded rate.
+  external work, balance error (kJ, initial account minus current, as in ``summary.json``);
+  ``/plots/energy_split`` stored and dissipated (kJ) at a bounded rate.
 * ``/events`` ``TextLog`` per located event (never decimated) and the final run status.
 * ``/scenario``, ``/run_status`` static ``TextDocument``; recording property ``run_status``.
 
@@ -320,7 +321,7 @@ class RerunRecorder:
         e = kin + work - ext
         if self._e0 is None:
             self._e0 = e
-        self._E[r] = (kin / 1e3, work / 1e3, ext / 1e3, (e - self._e0) / 1e3)
+        self._E[r] = (kin / 1e3, work / 1e3, ext / 1e3, (self._e0 - e) / 1e3)  # the summary's sign
         self._r = r + 1
         if self._r == self._rows:
             self._flush()
