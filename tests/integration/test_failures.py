@@ -50,17 +50,28 @@ def _sigint_default():
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+def _has_samples(tmp_path) -> bool:
+    """The staged recording of the run under ``tmp_path`` holds connection samples (read as it grows)."""
+    for mcap in tmp_path.glob(".staging-out.*/run.mcap"):
+        try:
+            return len(read_run(mcap).connections) > 0
+        except Exception:  # noqa: BLE001  (a file caught between two writes: try again)
+            return False
+    return False
+
+
 def _start_long(tmp_path, stderr=subprocess.DEVNULL):
     sc = tmp_path / "long.toml"
     sc.write_text(LONG)
     out = tmp_path / "out"
     p = subprocess.Popen([sys.executable, "-m", "drawbar.service.cli", "run", str(sc), "--out", str(out), "--quiet"],
                          cwd=ROOT, stdout=subprocess.DEVNULL, stderr=stderr, text=True, preexec_fn=_sigint_default)
-    # the run writes into a staging folder beside out/ until it ends: wait until it records, then a bit
+    # the run writes into a staging folder beside out/ until it ends: wait until its MCAP holds samples
+    # (a first chunk reached the file: it closes every flush_interval_s = 5 s), i.e. the run integrates
     deadline = time.time() + 120
-    while not list(tmp_path.glob(".staging-out.*/run.mcap")) and time.time() < deadline and p.poll() is None:
-        time.sleep(0.1)
-    time.sleep(2.0)
+    while time.time() < deadline and p.poll() is None and not _has_samples(tmp_path):
+        time.sleep(0.2)
+    assert _has_samples(tmp_path), "no samples reached the staged recording while the run went (120 s at most)"
     assert p.poll() is None, "the run ended before it could be stopped"
     return p, out
 
@@ -75,6 +86,7 @@ def test_killed_run_leaves_readable_mcap_marked_incomplete(tmp_path):
     log = read_run(mcaps[0])
     assert log.status == "incomplete"
     assert log.metadata["scenario"]["text"] == LONG  # the scenario that was running, as given
+    assert len(log.connections) > 0 and log.connections.t_s.max() > 0  # the samples of closed chunks
 
 
 class _Breaks(ExternalForce):
