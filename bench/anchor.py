@@ -270,8 +270,9 @@ def _drawbar_figures(result, system) -> dict:
     x, v = system.split(result.y)[:2]
     first = {}
     for e in result.events:
-        if e.kind == "brake_hold" and e.element not in first:
-            first[e.element] = e.t
+        body = e.element.rsplit(":", 1)[-1]  # 'brakes:<vehicle name>'
+        if e.kind == "brake_hold" and body not in first:
+            first[body] = e.t
     t_stop = np.array([first.get(name, -1.0) for name in system.body_names])
     return {"displacement_m": np.asarray(x) - np.asarray(system.x0), "v_mps": np.asarray(v),
             "max_compression_N": np.array([s.max_compression_N for s in result.stats]),
