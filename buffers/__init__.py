@@ -1,10 +1,5 @@
 """Draft gears, buffers and couplers: elements behind one protocol (``buffers.base``).
 
-Every module in this package is imported here, so a new model file registers itself by its ``model``
-name without any central list to edit.
+One file per model; ``consists/registry.py`` finds the models by scanning this package, so a new model
+file needs no list to be edited and importing this package loads nothing else.
 """
-import importlib
-import pkgutil
-
-for _m in pkgutil.iter_modules(__path__):
-    importlib.import_module(f"{__name__}.{_m.name}")

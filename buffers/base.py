@@ -25,20 +25,23 @@ then calls ``reset(i, k, ...)`` which changes ``z[i]`` and returns the event's k
 Energy. ``stored(u, z)`` is the recoverable elastic energy (J). The integrator integrates the work done
 on every connection; dissipated energy = work - stored, and must never decrease.
 
-Adding a model is adding one file with a subclass: it registers itself under its ``model`` name.
+Hooks. The methods of :class:`Element` are the whole protocol: abstract ones every model writes, the
+others with a default a model overrides when it needs to (``is_rate_independent``, ``describe``,
+``rest_stroke``, ``engage``, ...). Nothing outside this list is looked up on an element.
+
+Adding a model is adding one file with a subclass to ``buffers/`` or ``crash/``: the one registry
+(``consists/registry.py``) finds it there by its ``model`` name.
 """
 from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Annotated, ClassVar, Sequence
+from typing import Annotated, ClassVar, Mapping, Sequence
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Strict
+from pydantic import BaseModel, ConfigDict, Strict, ValidationInfo
 from pydantic_core import core_schema
-
-REGISTRY: dict[str, type["Element"]] = {}
 
 #: a number in a parameter schema: an int or a float, never a bool or a numeric string (no coercion)
 Num = Annotated[float, Strict()]
@@ -78,22 +81,49 @@ class ElementParams(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     model: str
+    #: the element family these parameters are for (set once, when that class is defined)
+    family: ClassVar[type["Element"]]
+
+
+def family_of(p: ElementParams) -> type["Element"]:
+    """The element class of parameters ``p`` (a parameter object always knows its model's class)."""
+    return type(p).family
+
+
+#: key of the validation context that carries the parser of element tables and catalog names
+PARSER = "element_params"
+
+
+def parse_member(value, where: str, info: ValidationInfo | None) -> ElementParams:
+    """A composite's member field (``before`` validator): parameters are kept; a table with ``model``
+    or a catalog name goes to the one parser of element parameters, which the loader hands down in
+    the validation context (``consists.registry.element_params``): names are resolved there only."""
+    if isinstance(value, ElementParams):
+        return value
+    parser = (info.context or {}).get(PARSER) if info is not None else None
+    if parser is None:
+        raise ValueError(f"{where}: a table or catalog name needs the loader's parser "
+                         f"(drawbar.consists.registry.element_params), got {value!r}")
+    return parser(value, where)
 
 
 class Element(ABC):
-    """N instances of one connection-element model (see module docstring for the contract)."""
+    """N instances of one connection-element model (see module docstring for the contract).
+
+    ``n_state``, ``n_guards`` and ``mode_names`` belong to a family: a plain model gives them as class
+    attributes, a composite computes them from its members in ``__init__``."""
 
     model: ClassVar[str]  # the name scenario files use, e.g. 'spring'
     Params: ClassVar[type[ElementParams]]
-    modes: ClassVar[dict[int, str]]  # mode code -> name (shown in logs)
-    n_guards: ClassVar[int]
-    n_state: ClassVar[int] = 1  # columns of z; column 0 is the mode
+    mode_names: Mapping[int, str]  # mode code (z[:, 0]) -> name, shown in logs
+    n_guards: int
+    n_state: int = 1  # columns of z; column 0 is the mode
     linear: ClassVar[bool] = False  # True if stiffness_N_per_m() gives a linear spring
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
-        if not getattr(cls, "__abstractmethods__", None) and hasattr(cls, "model"):
-            REGISTRY[cls.model] = cls
+        if "Params" in vars(cls):
+            cls.Params.family = cls
 
     def __init__(self, params: Sequence[ElementParams]):
         self.params = list(params)
@@ -103,6 +133,12 @@ class Element(ABC):
     def examples(cls) -> list[ElementParams]:
         """Typical parameter sets the shared element harness runs (every model must give some)."""
         raise NotImplementedError(f"{cls.__name__} gives no examples for the element harness")
+
+    @classmethod
+    def is_rate_independent(cls, p: ElementParams) -> bool:
+        """True if the force of parameters ``p`` depends only on stroke and mode, not on the stroke rate
+        (its extrema are then at stroke-rate reversals). Default False: the integrator samples more."""
+        return False
 
     def col(self, name: str) -> np.ndarray:
         """Stack one parameter of all instances into an array."""
@@ -154,8 +190,14 @@ class Element(ABC):
         """Linear viscous damping for ``C = T^T c T`` (0 unless the model has a viscous term)."""
         return np.zeros(self.n)
 
-    def mode_name(self, code: int) -> str:
-        return self.modes.get(int(code), str(code))
+    def describe(self, u: np.ndarray, z: np.ndarray) -> list[list[dict]]:
+        """Per instance its parts ``{part, kind, stored_J, dissipated_J, ...}`` for the energy budget.
+
+        Default: one part, its stored energy and ``dissipated_J = None`` (not known here: the budget gives
+        it the remainder of the integrated work). Crash elements report crush; composites open up."""
+        st = self.stored(u, z)
+        return [[{"part": self.model, "kind": self.model, "stored_J": float(st[i]), "dissipated_J": None}]
+                for i in range(self.n)]
 
 
 NEVER = -1.0  # a guard value for 'this event cannot happen in the current mode'
@@ -177,12 +219,3 @@ class SolidStopModes:
             return "solid_released"
         z[i, 0] = 1
         return "bottoming"
-
-
-def solid_force(u, travel, f_bottom, k_solid):
-    """Force beyond the gear's travel: continuous from the force reached at bottoming.
-
-    ``draft-gears.md``: a jump in force at bottoming creates energy, so the solid line starts at the
-    force the gear had when it bottomed, never at ``k_solid * u``.
-    """
-    return f_bottom + k_solid * (u - travel)

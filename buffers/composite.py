@@ -1,147 +1,141 @@
-"""Helpers for elements built from other elements (side-buffer pairs, unlike gears in series).
+"""The one helper of elements built from other elements (side-buffer pairs, unlike gears in series, the
+crash composites: coupler stack, anticlimber, parallel load paths).
 
-A composite family holds N instances whose *members* may be of different models. :class:`Member`
-groups the instances by the member's model, keeps one vectorised element object per model, and maps
-the member's state onto a block of columns of the composite's own state array ``z`` (the protocol
-lets an element change ``z`` only in ``reset``, so the members' states must live there too).
+A composite family holds N instances; its member ``p`` of instance ``i`` is any element (or none).
+:class:`Member` groups the N members by model, keeps one vectorised element object per model (each
+model is still evaluated as one family) and keeps their states in the columns
+``[offset, offset + width)`` of the ``z`` it is handed (the protocol lets an element change ``z`` only
+in ``reset``, so the members' states must live there too, and a snapshot of ``z`` covers them). An empty
+member is a null object: no force, no guards, never at rest (:data:`BIG`).
 """
 from __future__ import annotations
 
+from typing import Sequence
+
 import numpy as np
-from pydantic import ValidationError
 
-from .base import NEVER, REGISTRY, ElementParams
+from .base import NEVER, ElementParams, family_of
 
-
-def member_params(v, field: str) -> ElementParams:
-    """A member given as element params, a table with ``model``, or a catalog name."""
-    if isinstance(v, ElementParams):
-        return v
-    if isinstance(v, str):
-        from . import catalog
-
-        if v not in catalog.CATALOG:
-            raise ValueError(f"unknown catalog name {v!r}; known: {sorted(catalog.CATALOG)}")
-        return catalog.CATALOG[v].params
-    if isinstance(v, dict):
-        model = v.get("model")
-        if model not in REGISTRY:
-            raise ValueError(f"unknown model {model!r} for {field}; known: {sorted(REGISTRY)}")
-        try:
-            return REGISTRY[model].Params.model_validate(v)
-        except ValidationError as exc:
-            parts = []
-            for e in exc.errors():
-                loc = ".".join(str(p) for p in e["loc"])
-                parts.append(f"{field}.{loc}: {e['msg']}, got {e.get('input')!r}" if loc else f"{field}: {e['msg']}")
-            raise ValueError("; ".join(parts)) from None
-    raise ValueError(f"expected a catalog name or a table with 'model', got {v!r}")
-
-
-def rate_independent(p: ElementParams) -> bool:
-    """True if the member's force depends only on its stroke and mode, not on the stroke rate."""
-    cls = REGISTRY.get(p.model)
-    rule = getattr(cls, "is_rate_independent", None)
-    if rule is not None:
-        return bool(rule(p))
-    known = {  # models of other files that do not declare it
-        "spring": lambda q: q.c_Ns_per_m == 0,
-        "friction_theoretical": lambda q: True,
-        "deformation_tube": lambda q: True,
-    }
-    return bool(known.get(p.model, lambda q: False)(p))
+BIG = 1e6  # a stroke 'never reached' (m): finite, so no inf * 0 arithmetic
 
 
 class _Part:
-    def __init__(self, cls, idx, params):
+    """The instances of one model inside a member: their indices and their vectorised element."""
+
+    def __init__(self, params: list[ElementParams], idx):
         self.idx = np.asarray(idx, dtype=int)
-        self.elem = cls(params)
-        self.ns = self.elem.n_state  # may be an instance attribute (a composite member)
+        self.elem = family_of(params[0])(params)
+        self.ns = self.elem.n_state
 
 
 class Member:
-    """One member of every instance of a composite, state in columns ``[offset, offset + width)``."""
+    """One member of every instance of a composite (``None``: that instance has none).
 
-    def __init__(self, params: list[ElementParams], offset: int):
+    ``clamp``: forces at or above 0 (a load path that only pushes); without it the raw forces, on which
+    the split solve of :mod:`buffers.series` relies."""
+
+    def __init__(self, params: Sequence[ElementParams | None], offset: int = 0, clamp: bool = False):
         self.n = len(params)
         self.offset = offset
+        self.clamp = clamp
         by: dict[str, list[int]] = {}
         for i, p in enumerate(params):
-            by.setdefault(p.model, []).append(i)
-        self.parts = [_Part(REGISTRY[m], idx, [params[i] for i in idx]) for m, idx in by.items()]
-        self.width = max(p.ns for p in self.parts)
-        self.n_guards = max(p.elem.n_guards for p in self.parts)
-        self.models = {p.elem.model: p for p in self.parts}
-        self.part_of = np.zeros(self.n, dtype=int)
+            if p is not None:
+                by.setdefault(p.model, []).append(i)
+        self.parts = [_Part([params[i] for i in idx], idx) for idx in by.values()]
+        self.part_of = np.full(self.n, -1, dtype=int)
         self.local = np.zeros(self.n, dtype=int)
         for k, part in enumerate(self.parts):
             self.part_of[part.idx] = k
             self.local[part.idx] = np.arange(part.idx.size)
+        self.present = self.part_of >= 0
+        # one model in every instance, in order: evaluate on views of z, without gathering
+        self.whole = len(self.parts) == 1 and bool(self.present.all())
+        self.width = max([p.ns for p in self.parts], default=1)
+        self.n_guards = max([p.elem.n_guards for p in self.parts], default=0)
 
-    def cols(self, part):
+    def _cols(self, part):
         return slice(self.offset, self.offset + part.ns)
 
-    def zs(self, z, part):
-        return z[part.idx, self.cols(part)]
+    def _z(self, z, part):
+        """The member's state block of ``part`` (a view when ``whole``, else a gathered copy)."""
+        return z[:, self._cols(part)] if self.whole else z[part.idx, self._cols(part)]
 
+    def _args(self, part, arrays):
+        return arrays if self.whole else [a[part.idx] for a in arrays]
+
+    def _apply(self, i, z, fn):
+        part = self.parts[self.part_of[i]]
+        zz = self._z(z, part)
+        out = fn(part.elem, int(self.local[i]), zz)
+        z[part.idx, self._cols(part)] = zz
+        return out
+
+    # --- state ------------------------------------------------------------------------------
     def initial_state(self, z):
         for part in self.parts:
-            z[part.idx, self.cols(part)] = part.elem.initial_state()
+            z[part.idx, self._cols(part)] = part.elem.initial_state()
 
     def engage(self, i, z):
-        part = self.parts[self.part_of[i]]
-        zz = self.zs(z, part)
-        part.elem.engage(int(self.local[i]), zz)
-        z[part.idx, self.cols(part)] = zz
+        if self.present[i]:
+            self._apply(i, z, lambda e, loc, zz: e.engage(loc, zz))
 
     def rest_stroke(self, z):
+        out = np.full(self.n, BIG)
+        for part in self.parts:
+            out[part.idx] = part.elem.rest_stroke(self._z(z, part))
+        return out
+
+    def mode(self, z):
+        return np.where(self.present, z[:, self.offset], 0.0)
+
+    # --- mechanics ------------------------------------------------------------------------------
+    def force(self, u, w, z):
         out = np.zeros(self.n)
         for part in self.parts:
-            out[part.idx] = part.elem.rest_stroke(self.zs(z, part))
-        return out
-
-    def _map(self, fn, *arrays, z, fill=0.0):
-        out = np.full(self.n, fill)
-        for part in self.parts:
-            args = [a[part.idx] for a in arrays]
-            out[part.idx] = fn(part)(*args, self.zs(z, part))
-        return out
-
-    def force(self, u, w, z):
-        return self._map(lambda p: p.elem.force, u, w, z=z)
+            out[part.idx] = part.elem.force(*self._args(part, (u, w)), self._z(z, part))
+        return np.maximum(out, 0.0) if self.clamp else out
 
     def stored(self, u, z):
-        return self._map(lambda p: p.elem.stored, u, z=z)
+        out = np.zeros(self.n)
+        for part in self.parts:
+            out[part.idx] = part.elem.stored(*self._args(part, (u,)), self._z(z, part))
+        return out
 
     def rigid(self, z):
         out = np.zeros(self.n, dtype=bool)
         for part in self.parts:
-            out[part.idx] = part.elem.rigid(self.zs(z, part))
+            out[part.idx] = part.elem.rigid(self._z(z, part))
         return out
 
     def bounds(self, u, z):
         lo, hi = np.zeros(self.n), np.full(self.n, np.inf)
         for part in self.parts:
-            a, b = part.elem.bounds(u[part.idx], self.zs(z, part))
+            a, b = part.elem.bounds(*self._args(part, (u,)), self._z(z, part))
             lo[part.idx], hi[part.idx] = a, b
         return lo, hi
 
     def guards(self, u, w, f, z):
         out = np.full((self.n, self.n_guards), NEVER)
         for part in self.parts:
-            g = part.elem.guards(u[part.idx], w[part.idx], f[part.idx], self.zs(z, part))
+            g = part.elem.guards(*self._args(part, (u, w, f)), self._z(z, part))
             out[part.idx, : g.shape[1]] = g
         return out
 
     def reset(self, i, k, u, w, f, z) -> str:
-        part = self.parts[self.part_of[i]]
-        zz = self.zs(z, part)
-        kind = part.elem.reset(int(self.local[i]), k, u, w, f, zz)
-        z[part.idx, self.cols(part)] = zz
-        return kind
+        return self._apply(i, z, lambda e, loc, zz: e.reset(loc, k, u, w, f, zz))
 
-    def mode(self, z):
-        return z[:, self.offset]
+    def describe(self, u, z) -> list[list[dict]]:
+        out: list[list[dict]] = [[] for _ in range(self.n)]
+        for part in self.parts:
+            rep = part.elem.describe(*self._args(part, (u,)), self._z(z, part))
+            for loc, i in enumerate(part.idx):
+                out[i] = rep[loc]
+        return out
 
-    def mode_name(self, i, code):
-        return self.parts[self.part_of[i]].elem.mode_name(code)
+    def mode_names(self) -> dict[int, str]:
+        """The mode names of every model in the member (codes of different models may coincide)."""
+        out: dict[int, str] = {}
+        for part in self.parts:
+            out.update(part.elem.mode_names)
+        return out

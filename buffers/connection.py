@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import NEVER, Element, ElementParams, REGISTRY
+from .base import NEVER, Element, ElementParams, family_of
 
 OPEN, BUFF, DRAFT = 0, 1, -1
 _WRAPPER_GUARDS = 2
@@ -31,7 +31,7 @@ class ConnectionSpec:
     """One connection as the builder describes it (SI units)."""
 
     name: str
-    front: int  # body index (-1: ground)
+    front: int  # body index, 0..n-1 (no ground index: a wall is a body; -1 would pick the last body)
     rear: int
     buff: ElementParams | None
     draft: ElementParams | None
@@ -91,8 +91,6 @@ class ConnectionSet:
                 if s.draft is not None:
                     sides.append((s.draft, DRAFT))
             for p, role in sides:
-                if p.model not in REGISTRY:
-                    raise KeyError(f"unknown element model {p.model!r}")
                 lst = by_model.setdefault(p.model, [])
                 ref = (p.model, len(lst))
                 lst.append((p, j, role))
@@ -102,7 +100,7 @@ class ConnectionSet:
                     self.draft_ref[j] = ref
         self.groups: dict[str, _Group] = {}
         for model, items in by_model.items():
-            self.groups[model] = _Group(REGISTRY[model], [i[0] for i in items], [i[1] for i in items], [i[2] for i in items])
+            self.groups[model] = _Group(family_of(items[0][0]), [i[0] for i in items], [i[1] for i in items], [i[2] for i in items])
         self._keys = list(self.groups)
         # flat guard layout
         self.guard_slices = {}
@@ -271,12 +269,10 @@ class ConnectionSet:
     def rate_dependent(self) -> np.ndarray:
         """Mask of connections with an element whose force depends on the stroke rate (their force
         extrema are not at stroke-rate reversals)."""
-        from .composite import rate_independent
-
         out = np.zeros(self.m, dtype=bool)
         for g in self.groups.values():
             for i, p in enumerate(g.elem.params):
-                if not rate_independent(p):
+                if not g.elem.is_rate_independent(p):
                     out[g.conn[i]] = True
         return out
 

@@ -33,10 +33,18 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-from .base import REGISTRY, ElementParams
-from .curves import max_slope
 
-FIT_MODELS = ("friction_real", "rubber", "hydraulic", "spring")
+from .base import ElementParams, family_of
+from .curves import max_slope
+from .friction_real import FrictionRealParams
+from .hydraulic import HydraulicParams
+from .rubber import RubberParams
+from .spring import SpringParams
+
+#: the models a measured loop can be fitted to, and their parameter classes
+FIT_PARAMS: dict[str, type[ElementParams]] = {"friction_real": FrictionRealParams, "rubber": RubberParams,
+                                               "hydraulic": HydraulicParams, "spring": SpringParams}
+FIT_MODELS = tuple(FIT_PARAMS)
 DEFAULT_QUASI_STATIC_RATE_MPS = 0.05
 
 
@@ -152,7 +160,7 @@ def drive(params: list[ElementParams], stroke_m: np.ndarray, rate_mps: np.ndarra
     models = {p.model for p in params}
     if len(models) != 1:
         raise ValueError(f"drive: one model per family, got {sorted(models)}")
-    elem = REGISTRY[params[0].model](params)
+    elem = family_of(params[0])(params)
     n = elem.n
     z = elem.initial_state()
     if np.any(elem.rigid(z)):
@@ -253,7 +261,7 @@ def fit_spec(model: str, loop: MeasuredLoop, fixed: dict | None = None, n_knots:
     if model not in FIT_MODELS:
         raise FitError([("model", f"expected one of {', '.join(FIT_MODELS)}, got {model!r}")])
     fixed = dict(fixed or {})
-    Params = REGISTRY[model].Params
+    Params = FIT_PARAMS[model]
     for k in fixed:
         if k not in Params.model_fields:
             raise FitError([(f"fixed.{k}", f"not a parameter of {model}; expected one of {sorted(Params.model_fields)}")])

@@ -117,7 +117,7 @@ class FrictionRealParams(ElementParams):
 class FrictionReal(Element):
     model = "friction_real"
     Params = FrictionRealParams
-    modes = {LOADING: "loading", UNLOADING: "unloading", TRANSITION: "transition", SOLID: "solid", BLEND: "blend"}
+    mode_names = {LOADING: "loading", UNLOADING: "unloading", TRANSITION: "transition", SOLID: "solid", BLEND: "blend"}
     n_guards = 3
     n_state = 4  # mode, anchor stroke u0, anchor force f0, force at bottoming
 

@@ -44,13 +44,17 @@ class FrictionTheoreticalParams(ElementParams):
 class FrictionTheoretical(Element):
     model = "friction_theoretical"
     Params = FrictionTheoreticalParams
-    modes = {LOADING: "loading", UNLOADING: "unloading", LOCKED: "locked", SOLID: "solid"}
+    mode_names = {LOADING: "loading", UNLOADING: "unloading", LOCKED: "locked", SOLID: "solid"}
     n_guards = 2
 
     @classmethod
     def examples(cls):
         return [FrictionTheoreticalParams(kL_N_per_m=20e6, kU_N_per_m=5e6),
                 FrictionTheoreticalParams(kL_N_per_m=25.7e6, eta=0.89, travel_m=0.05)]
+
+    @classmethod
+    def is_rate_independent(cls, p) -> bool:
+        return True
 
     def __init__(self, params):
         super().__init__(params)

@@ -95,7 +95,7 @@ class HydraulicParams(ElementParams):
 class Hydraulic(SolidStopModes, Element):
     model = "hydraulic"
     Params = HydraulicParams
-    modes = {ACTIVE: "active", SOLID: "solid"}
+    mode_names = {ACTIVE: "active", SOLID: "solid"}
 
     @classmethod
     def examples(cls):

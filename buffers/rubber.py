@@ -91,7 +91,7 @@ class RubberParams(ElementParams):
 class Rubber(SolidStopModes, Element):
     model = "rubber"
     Params = RubberParams
-    modes = {ACTIVE: "active", SOLID: "solid"}
+    mode_names = {ACTIVE: "active", SOLID: "solid"}
 
     @classmethod
     def examples(cls):

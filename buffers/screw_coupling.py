@@ -44,7 +44,7 @@ class ScrewCouplingParams(ElementParams):
 class ScrewCoupling(Element):
     model = "screw_coupling"
     Params = ScrewCouplingParams
-    modes = {ELASTIC: "elastic", OVERLOAD: "overload"}
+    mode_names = {ELASTIC: "elastic", OVERLOAD: "overload"}
     n_guards = 1
 
     @classmethod

@@ -15,10 +15,10 @@ the element protocol does not integrate. Stroke rates are split in the ratio of 
 from __future__ import annotations
 
 import numpy as np
-from pydantic import Field, SerializeAsAny, field_validator, model_validator
+from pydantic import Field, SerializeAsAny, ValidationInfo, field_validator, model_validator
 
-from .base import Element, ElementParams
-from .composite import Member, member_params, rate_independent
+from .base import Element, ElementParams, family_of, parse_member
+from .composite import Member
 
 _CODE = 100  # composite mode code = mode_A * _CODE + mode_B
 
@@ -30,14 +30,14 @@ class SeriesParams(ElementParams):
 
     @field_validator("a", "b", mode="before")
     @classmethod
-    def _member(cls, v, info):
-        return member_params(v, info.field_name)
+    def _member(cls, v, info: ValidationInfo):
+        return parse_member(v, info.field_name, info)
 
     @model_validator(mode="after")
     def _rate_free(self):
         for name in ("a", "b"):
             p = getattr(self, name)
-            if not rate_independent(p):
+            if not family_of(p).is_rate_independent(p):
                 raise ValueError(
                     f"member {name} ({p.model!r}) depends on the stroke rate: two gears in series need rate-"
                     "independent members (the split between them would be a dynamic state); use the same "
@@ -48,8 +48,6 @@ class SeriesParams(ElementParams):
 class Series(Element):
     model = "series"
     Params = SeriesParams
-    modes: dict = {}
-    n_guards = 2
 
     @classmethod
     def examples(cls):
@@ -71,7 +69,7 @@ class Series(Element):
 
     @classmethod
     def is_rate_independent(cls, p) -> bool:
-        return rate_independent(p.a) and rate_independent(p.b)
+        return all(family_of(q).is_rate_independent(q) for q in (p.a, p.b))
 
     def __init__(self, params):
         super().__init__(params)
@@ -81,12 +79,8 @@ class Series(Element):
         self.n_guards = self.A.n_guards + self.B.n_guards
         self._ratio = np.full(self.n, 0.5)  # last split u_A / u: the next solve starts there
         self._slope = np.full(self.n, 1e7)  # last d(f_A - f_B)/du_A (N/m)
-        self.modes = {}
-        for pa in self.A.parts:
-            for pb in self.B.parts:
-                for ca, na in pa.elem.modes.items():
-                    for cb, nb in pb.elem.modes.items():
-                        self.modes[ca * _CODE + cb] = f"{na}+{nb}"
+        self.mode_names = {ca * _CODE + cb: f"{na}+{nb}" for ca, na in self.A.mode_names().items()
+                           for cb, nb in self.B.mode_names().items()}
 
     # --- state ------------------------------------------------------------------------------
     def _code(self, z):
@@ -233,3 +227,12 @@ class Series(Element):
     def stored(self, u, z):
         uA, uB, *_ = self._strokes(u, z)
         return self.A.stored(uA, z) + self.B.stored(uB, z)
+
+    def describe(self, u, z):
+        """The members' own parts, tagged ``A.`` and ``B.``, at their strokes of the split."""
+        uA, uB, *_ = self._strokes(u, z)
+        out: list[list[dict]] = [[] for _ in range(self.n)]
+        for tag, member, um in (("A", self.A, uA), ("B", self.B, uB)):
+            for i, rep in enumerate(member.describe(um, z)):
+                out[i].extend(dict(d, part=f"{tag}.{d['part']}") for d in rep)
+        return out

@@ -10,10 +10,10 @@ outside a longitudinal model.
 from __future__ import annotations
 
 import numpy as np
-from pydantic import Field, SerializeAsAny, field_validator
+from pydantic import Field, SerializeAsAny, ValidationInfo, field_validator
 
-from .base import Element, ElementParams, Count
-from .composite import Member, member_params, rate_independent
+from .base import Count, Element, ElementParams, family_of, parse_member
+from .composite import Member
 
 
 class SideBuffersParams(ElementParams):
@@ -23,15 +23,13 @@ class SideBuffersParams(ElementParams):
 
     @field_validator("buffer", mode="before")
     @classmethod
-    def _buffer(cls, v):
-        return member_params(v, "buffer")
+    def _buffer(cls, v, info: ValidationInfo):
+        return parse_member(v, "buffer", info)
 
 
 class SideBuffers(Element):
     model = "side_buffers"
     Params = SideBuffersParams
-    modes: dict = {}
-    n_guards = 1
 
     @classmethod
     def examples(cls):
@@ -46,17 +44,15 @@ class SideBuffers(Element):
 
     @classmethod
     def is_rate_independent(cls, p) -> bool:
-        return rate_independent(p.buffer)
+        return family_of(p.buffer).is_rate_independent(p.buffer)
 
     def __init__(self, params):
         super().__init__(params)
-        self.one = Member([p.buffer for p in self.params], 0)
+        self.one = Member([p.buffer for p in self.params])
         self.n_state = self.one.width
         self.n_guards = self.one.n_guards
-        self.np = self.col("n_parallel")
-        self.modes = {}
-        for part in self.one.parts:
-            self.modes.update(part.elem.modes)
+        self.mode_names = self.one.mode_names()
+        self.n_parallel = self.col("n_parallel")
 
     def initial_state(self):
         z = np.zeros((self.n, self.n_state))
@@ -70,20 +66,20 @@ class SideBuffers(Element):
         return self.one.rest_stroke(z)
 
     def force(self, u, w, z):
-        return self.np * self.one.force(u, w, z)
+        return self.n_parallel * self.one.force(u, w, z)
 
     def rigid(self, z):
         return self.one.rigid(z)
 
     def bounds(self, u, z):
         lo, hi = self.one.bounds(u, z)
-        return self.np * lo, self.np * hi
+        return self.n_parallel * lo, self.n_parallel * hi
 
     def guards(self, u, w, f, z):
-        return self.one.guards(u, w, f / self.np, z)
+        return self.one.guards(u, w, f / self.n_parallel, z)
 
     def reset(self, i, k, u, w, f, z):
-        return self.one.reset(i, k, u, w, f / self.np[i], z)
+        return self.one.reset(i, k, u, w, f / self.n_parallel[i], z)
 
     def stored(self, u, z):
-        return self.np * self.one.stored(u, z)
+        return self.n_parallel * self.one.stored(u, z)

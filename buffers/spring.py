@@ -27,7 +27,7 @@ class SpringParams(ElementParams):
 class Spring(SolidStopModes, Element):
     model = "spring"
     Params = SpringParams
-    modes = {ELASTIC: "elastic", SOLID: "solid"}
+    mode_names = {ELASTIC: "elastic", SOLID: "solid"}
     linear = True
 
     @classmethod
@@ -69,6 +69,16 @@ class Spring(SolidStopModes, Element):
         delta = np.where(solid, np.maximum(u - self.travel, 0.0), 0.0)
         e_solid = np.where(solid, self.e_travel, 0.0) + self.f_travel * delta + 0.5 * self.ks * delta**2
         return np.where(solid, e_solid, self._elastic_energy(np.where(solid, 0.0, u)))
+
+    @classmethod
+    def is_rate_independent(cls, p) -> bool:
+        return p.c_Ns_per_m == 0
+
+    def describe(self, u, z):
+        """Stored energy; an undamped spring dissipates nothing (a damped one: not known here)."""
+        st = self.stored(u, z)
+        return [[{"part": self.model, "kind": self.model, "stored_J": float(st[i]),
+                  "dissipated_J": 0.0 if self.c[i] == 0 else None}] for i in range(self.n)]
 
     def damping_Ns_per_m(self):
         return self.c.copy()

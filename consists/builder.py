@@ -13,8 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-import drawbar.buffers as buffers  # noqa: F401  (registers every element model)
-import drawbar.crash as crash  # noqa: F401
 from drawbar.buffers.connection import ConnectionSpec
 
 from .scenario import Scenario, ScenarioError, VehicleType, resolve_element

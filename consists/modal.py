@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from drawbar.buffers.base import REGISTRY
+from drawbar.buffers.base import family_of
 
 from .system import TrainSystem
 
@@ -87,7 +87,7 @@ def element_stiffness(params, stiffness: str = "loading", u_lin_m: float = 0.0) 
             return float(k_lock)
         if params.model == "friction_theoretical":
             return np.inf
-    elem = REGISTRY[params.model]([params])
+    elem = family_of(params)([params])
     z = elem.initial_state()
     if elem.rigid(z)[0]:  # starts locked (a rigid-plastic element): a rigid link
         return np.inf
@@ -130,7 +130,7 @@ def _groups(system: TrainSystem, rigid: np.ndarray) -> np.ndarray:
     return np.array([-1 if ri in grounded else ri for ri in r])
 
 
-def modes(system: TrainSystem, stiffness: str = "loading", side: str = "buff", u_lin_m: float = 0.0,
+def natural_modes(system: TrainSystem, stiffness: str = "loading", side: str = "buff", u_lin_m: float = 0.0,
           rigid_tol: float = 1e-6) -> ModalResult:
     """Modes of ``system`` (see module docstring). A mode counts as rigid-body when its frequency is
     below ``rigid_tol`` times the highest frequency."""
@@ -174,4 +174,4 @@ def scenario_modes(sc, stiffness: str = "loading", side: str = "buff", u_lin_m: 
     from .builder import build
 
     system, _ = build(sc, external=[])
-    return modes(system, stiffness, side, u_lin_m)
+    return natural_modes(system, stiffness, side, u_lin_m)

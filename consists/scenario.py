@@ -19,8 +19,9 @@ from typing import Annotated, Literal, Union
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator
 from pydantic.fields import FieldInfo
 
-from drawbar.buffers.base import REGISTRY, Count, ElementParams, Num, typical
+from drawbar.buffers.base import Count, ElementParams, Num, typical
 
+from . import registry
 from .forces.schema import Forces, Limits, forces_problems
 
 
@@ -282,27 +283,25 @@ def load_file(path: str | Path) -> tuple["Scenario", str]:
 
 
 def _element_params(raw: dict, path: str) -> ElementParams:
+    """A ``[gears.NAME]`` table through the one parser (``consists.registry``), problems at their fields."""
     model = raw.get("model")
-    if not isinstance(model, str) or model not in REGISTRY:
-        raise ScenarioError([(f"{path}.model", f"unknown model {model!r}; known: {sorted(REGISTRY)}")])
-    cls = REGISTRY[model].Params
+    if not isinstance(model, str) or model not in registry.models():
+        raise ScenarioError([(f"{path}.model", f"unknown model {model!r}; known: {sorted(registry.models())}")])
     try:
-        return cls.model_validate(raw)
-    except ValidationError as exc:
-        raise ScenarioError(_pydantic_problems(exc, path, cls)) from None
+        return registry.element_params(raw, path)
+    except registry.ParamsError as exc:
+        raise ScenarioError(_pydantic_problems(exc.error, exc.where, exc.cls)) from None
     except (ValueError, TypeError, ArithmeticError) as exc:  # a model's own check on a corner the schema let by
         raise ScenarioError([(path, f"invalid element: {exc}")]) from None
 
 
 def resolve_element(name: str, sc: "Scenario", path: str) -> ElementParams:
     """An element by scenario-local name (``[gears.NAME]``) or by catalog name."""
-    import drawbar.crash as crash  # noqa: F401  (crash-energy models and their catalog entries)
-    from drawbar.buffers import catalog
-
     if name in sc.gears:
         return _element_params(dict(sc.gears[name]), f"gears.{name}")
-    if name in catalog.CATALOG:
-        return catalog.CATALOG[name].params
+    unit = registry.catalog().get(name)
+    if unit is not None:
+        return unit.params
     raise ScenarioError([(path, f"unknown element {name!r}: not in [gears] nor in the catalog")])
 
 
@@ -471,9 +470,6 @@ def _bounds(meta) -> str:
 def field_ranges() -> list[tuple[str, str, str, str]]:
     """``(field path, allowed, usual, default)`` of every numeric field of the scenario schema and of
     every element model, for ``docs/scenarios.md`` (``tests/cases/test_hardening_docs.py`` compares)."""
-    import drawbar.buffers as buffers  # noqa: F401  (registers every element model)
-    import drawbar.crash as crash  # noqa: F401
-
     rows: list[tuple[str, str, str, str]] = []
 
     def walk(model: type[BaseModel], path: str, seen: frozenset) -> None:
@@ -496,6 +492,6 @@ def field_ranges() -> list[tuple[str, str, str, str]]:
             rows.append((sub_path, allowed or "finite", usual, default))
 
     walk(Scenario, "", frozenset({Scenario}))
-    for model in sorted(REGISTRY):
-        walk(REGISTRY[model].Params, f"gears.NAME ({model})", frozenset())
+    for model, cls in registry.models().items():
+        walk(cls.Params, f"gears.NAME ({model})", frozenset())
     return rows

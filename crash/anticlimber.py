@@ -12,11 +12,10 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from pydantic import Field, field_validator
+from pydantic import Field, ValidationInfo, field_validator
 
-from drawbar.buffers.base import NEVER, Element, ElementParams, Num, typical
-
-from ._parts import Slot, parse_part
+from drawbar.buffers.base import NEVER, Element, ElementParams, Num, family_of, parse_member, typical
+from drawbar.buffers.composite import Member
 
 OPEN, CONTACT = 0, 1
 
@@ -35,14 +34,14 @@ class AnticlimberParams(ElementParams):
 
     @field_validator("structure", mode="before")
     @classmethod
-    def _structure(cls, v):
-        return parse_part(v)
+    def _structure(cls, v, info: ValidationInfo):
+        return parse_member(v, "structure", info)
 
 
 class Anticlimber(Element):
     model = "anticlimber"
     Params = AnticlimberParams
-    modes = {OPEN: "open", CONTACT: "contact"}
+    mode_names = {OPEN: "open", CONTACT: "contact"}
 
     @classmethod
     def examples(cls):
@@ -52,14 +51,12 @@ class Anticlimber(Element):
 
     @classmethod
     def is_rate_independent(cls, p) -> bool:
-        from drawbar.buffers.composite import rate_independent
-
-        return rate_independent(p.structure)
+        return family_of(p.structure).is_rate_independent(p.structure)
 
     def __init__(self, params):
         super().__init__(params)
         self.gap = self.col("gap_m")
-        self.sub = Slot([p.structure for p in self.params])
+        self.sub = Member([p.structure for p in self.params], clamp=True)
         self.n_guards = 1 + self.sub.n_guards
         self.n_state = 1 + self.sub.width
         self.c0 = 1
@@ -69,14 +66,14 @@ class Anticlimber(Element):
 
     def initial_state(self):
         z = np.zeros((self.n, self.n_state))
-        z[:, self.c0 :] = self.sub.initial_state()
+        self.sub.initial_state(self._Z(z))
         return z
 
     def engage(self, i, z):
         z[i, 0] = OPEN  # the structure engages when the gap closes (its own guard)
 
     def rest_stroke(self, z):
-        return self.gap + self.sub.rest(self._Z(z))
+        return self.gap + self.sub.rest_stroke(self._Z(z))
 
     def force(self, u, w, z):
         con = z[:, 0] == CONTACT
@@ -94,7 +91,7 @@ class Anticlimber(Element):
     def guards(self, u, w, f, z):
         Z = self._Z(z)
         us = u - self.gap
-        rest = self.sub.rest(Z)
+        rest = self.sub.rest_stroke(Z)
         con = z[:, 0] == CONTACT
         g0 = np.where(con, rest - us, us - rest)
         gs = np.where(con[:, None], self.sub.guards(us, w, f, Z), NEVER)
@@ -117,7 +114,7 @@ class Anticlimber(Element):
     def describe(self, u, z):
         Z = self._Z(z)
         # an open anticlimber keeps its structure's state (permanent set): report it as it is
-        us = np.where(z[:, 0] == CONTACT, u - self.gap, self.sub.rest(Z))
+        us = np.where(z[:, 0] == CONTACT, u - self.gap, self.sub.rest_stroke(Z))
         rep = self.sub.describe(us, Z)
         out = []
         for i in range(self.n):

@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._parts import describe
-
 G = 9.80665
 DECEL_LIMIT_G = 5.0
 STAGES = ("coupling", "contact", "gear_compress", "gear_bottoming", "tube_crush_start", "tube_exhausted",
@@ -60,7 +58,7 @@ def _connection_parts(system, j: int, d, dd) -> list[dict]:
         key, gi = ref
         g = cs.groups[key]
         _, active, u, w = cs._local(g, d, dd)
-        rep = describe(g.elem, u, g.z)[gi]
+        rep = g.elem.describe(u, g.z)[gi]
         for unit in range(n_units):
             for p in rep:
                 q = dict(p)

@@ -19,9 +19,9 @@ import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from drawbar.buffers.base import NEVER, Element, ElementParams, Num, typical
+from drawbar.buffers.composite import BIG
 from drawbar.buffers.spring import SpringParams
 
-from ._parts import BIG
 from .deformation_tube import DeformationTubeParams
 
 ELASTIC, CRUSHING, EXHAUSTED, SHEARED = 0, 1, 2, 3
@@ -57,7 +57,7 @@ class CouplerStackParams(ElementParams):
 class CouplerStack(Element):
     model = "coupler_stack"
     Params = CouplerStackParams
-    modes = {ELASTIC: "elastic", CRUSHING: "tube_crushing", EXHAUSTED: "tube_exhausted", SHEARED: "sheared"}
+    mode_names = {ELASTIC: "elastic", CRUSHING: "tube_crushing", EXHAUSTED: "tube_exhausted", SHEARED: "sheared"}
     n_guards = 4
     n_state = 5  # mode, plastic set p (m), gear-solid flag, energy released at shear-off (J), pending flag
 

@@ -75,7 +75,7 @@ class CrumpleZoneParams(ElementParams):
 class CrumpleZone(Element):
     model = "crumple_zone"
     Params = CrumpleZoneParams
-    modes = {RAMP: "ramp", CRUSH: "crushing", SURVIVAL: "survival_space", UNLOAD: "unloading"}
+    mode_names = {RAMP: "ramp", CRUSH: "crushing", SURVIVAL: "survival_space", UNLOAD: "unloading"}
     n_guards = 2
     n_state = 4  # mode, s_max, F_max, permanent set
 

@@ -27,13 +27,17 @@ class DeformationTubeParams(ElementParams):
 class DeformationTube(Element):
     model = "deformation_tube"
     Params = DeformationTubeParams
-    modes = {ELASTIC: "elastic", PLASTIC: "crushing", RIGID: "rigid", FREE: "free", SOLID: "exhausted"}
+    mode_names = {ELASTIC: "elastic", PLASTIC: "crushing", RIGID: "rigid", FREE: "free", SOLID: "exhausted"}
     n_guards = 2
     n_state = 2  # mode, plastic set (m)
 
     @classmethod
     def examples(cls):
         return [DeformationTubeParams(crush_force_N=300e3, elastic_stiffness_N_per_m=30e6, crush_stroke_m=0.5)]
+
+    @classmethod
+    def is_rate_independent(cls, p) -> bool:
+        return True
 
     def __init__(self, params):
         super().__init__(params)

@@ -12,11 +12,10 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from pydantic import Field, field_validator
+from pydantic import Field, ValidationInfo, field_validator
 
-from drawbar.buffers.base import NEVER, Element, ElementParams
-
-from ._parts import BIG, Slot, parse_part
+from drawbar.buffers.base import NEVER, Element, ElementParams, family_of, parse_member
+from drawbar.buffers.composite import BIG, Member
 
 
 class ParallelParams(ElementParams):
@@ -25,16 +24,16 @@ class ParallelParams(ElementParams):
 
     @field_validator("parts", mode="before")
     @classmethod
-    def _parts(cls, v):
+    def _parts(cls, v, info: ValidationInfo):
         if not isinstance(v, (list, tuple)):
             raise ValueError(f"parts must be a list of element tables, got {v!r}")
-        return tuple(parse_part(p, f"parts[{k}]") for k, p in enumerate(v))
+        return tuple(parse_member(p, f"parts[{k}]", info) for k, p in enumerate(v))
 
 
 class Parallel(Element):
     model = "parallel"
     Params = ParallelParams
-    modes = {0: "paths"}
+    mode_names = {0: "paths"}
 
     @classmethod
     def examples(cls):
@@ -55,14 +54,13 @@ class Parallel(Element):
 
     @classmethod
     def is_rate_independent(cls, p) -> bool:
-        from drawbar.buffers.composite import rate_independent
-
-        return all(rate_independent(q) for q in p.parts)
+        return all(family_of(q).is_rate_independent(q) for q in p.parts)
 
     def __init__(self, params):
         super().__init__(params)
         P = max(len(p.parts) for p in self.params)
-        self.slots = [Slot([p.parts[k] if k < len(p.parts) else None for p in self.params]) for k in range(P)]
+        self.slots = [Member([p.parts[k] if k < len(p.parts) else None for p in self.params], clamp=True)
+                      for k in range(P)]
         self.cols = []
         c = 2  # z[:, 0] mode code (for logs), z[:, 1] pending free-motion flag
         for s in self.slots:
@@ -88,7 +86,7 @@ class Parallel(Element):
     def initial_state(self):
         z = np.zeros((self.n, self.n_state))
         for k, s in enumerate(self.slots):
-            z[:, self.cols[k]] = s.initial_state()
+            s.initial_state(self._Z(z, k))
         z[:, 0] = self._code(z)
         return z
 
@@ -100,7 +98,7 @@ class Parallel(Element):
     def rest_stroke(self, z):
         r = np.full(self.n, BIG)
         for k, s in enumerate(self.slots):
-            r = np.minimum(r, s.rest(self._Z(z, k)))
+            r = np.minimum(r, s.rest_stroke(self._Z(z, k)))
         return r
 
     def _each(self, u, w, z):

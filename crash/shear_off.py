@@ -10,8 +10,7 @@ import numpy as np
 from pydantic import Field
 
 from drawbar.buffers.base import NEVER, Element, ElementParams, Num, typical
-
-from ._parts import BIG
+from drawbar.buffers.composite import BIG
 
 HOLDING, SHEARED = 0, 1
 
@@ -25,7 +24,7 @@ class ShearOffParams(ElementParams):
 class ShearOff(Element):
     model = "shear_off"
     Params = ShearOffParams
-    modes = {HOLDING: "holding", SHEARED: "sheared"}
+    mode_names = {HOLDING: "holding", SHEARED: "sheared"}
     n_guards = 1
     n_state = 2  # mode, energy released (J)
 

@@ -29,8 +29,9 @@ MAX_EVENT_ROWS = 300
 # --- rated limits -------------------------------------------------------------------------------
 def _rated_for_type(tname: str, sc) -> dict:
     """Rated limits of one vehicle type's coupling parts: catalog data of its gears, then [limits]."""
-    from drawbar.buffers import catalog
+    from drawbar.consists.registry import catalog
 
+    units = catalog()
     vt = sc.vehicles[tname]
     out: dict = {}
     for ref in (vt.gear, vt.buff_gear, vt.draft_gear):
@@ -40,8 +41,8 @@ def _rated_for_type(tname: str, sc) -> dict:
             travel = sc.gears[ref].get("travel_m")
             if isinstance(travel, (int, float)) and np.isfinite(travel):
                 out.setdefault("gear_travel_m", float(travel))
-        elif ref in catalog.CATALOG:
-            r = catalog.CATALOG[ref].rated
+        elif ref in units:
+            r = units[ref].rated
             for src, dst in (("capacity_J", "gear_capacity_J"), ("max_force_N", "gear_force_N"), ("travel_m", "gear_travel_m")):
                 if src in r:
                     out.setdefault(dst, float(r[src]))

@@ -141,15 +141,14 @@ def cmd_validate(args) -> int:
 
 
 def cmd_catalog(args) -> int:
-    import drawbar.buffers as buffers  # noqa: F401
-    import drawbar.crash as crash  # noqa: F401  (crash-energy units register into the same catalog)
-    from drawbar.buffers.catalog import CATALOG
+    from drawbar.consists.registry import catalog
 
+    units = catalog()
     if args.json:
         print(json.dumps({n: {"description": e.description, "params": e.params.model_dump(), "source": e.source,
-                              "rated": e.rated} for n, e in CATALOG.items()}, indent=2))
+                              "rated": e.rated} for n, e in units.items()}, indent=2))
         return 0
-    for name, e in CATALOG.items():
+    for name, e in units.items():
         print(f"{name}\n  {e.description}\n  model: {e.params.model}")
         for k, v in e.params.model_dump().items():
             if k != "model" and v is not None:

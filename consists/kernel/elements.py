@@ -3,8 +3,8 @@
 Each function mirrors the numpy reference of its family line by line (``buffers/friction_real.py``,
 ``buffers/spring.py``): same formulas, same mode codes, same guard columns, so the reference stays the
 specification and ``tests/engine/test_kernel.py`` checks the two against each other. A family without a
-twin here runs on the reference path; adding one means a function here and a case in
-:mod:`consists.kernel.lower` and :func:`consists.kernel.rhs.element`.
+twin here runs on the reference path; adding one means a function here, its lowering in
+:mod:`consists.kernel.lower` (``_ELEMENTS``) and a branch of the dispatch :func:`consists.kernel.rhs._instance`.
 """
 from __future__ import annotations
 

@@ -125,8 +125,8 @@ def _member_leaf(member, l: int, tabs: _Tables):
 def _slot_block(slot, i: int, tabs: _Tables, nested: bool):
     if not slot.present[i]:
         return [float(EMPTY)]
-    e, _ = slot.fams[slot.fam_of[i]]
-    return _part_block(e, int(slot.local_of[i]), tabs, nested)
+    part = slot.parts[slot.part_of[i]]
+    return _part_block(part.elem, int(slot.local[i]), tabs, nested)
 
 
 def _part_block(e, l: int, tabs: _Tables, nested: bool = False):
@@ -135,7 +135,7 @@ def _part_block(e, l: int, tabs: _Tables, nested: bool = False):
         return None if sub is None else [float(ANTICLIMBER), e.gap[l], float(e.sub.n_guards), *sub]
     if type(e) is SideBuffers and not nested:
         one = _member_leaf(e.one, l, tabs)
-        return None if one is None else [float(SIDE_BUFFERS), e.np[l], *one]
+        return None if one is None else [float(SIDE_BUFFERS), e.n_parallel[l], *one]
     return _leaf_block(e, l, tabs)
 
 
@@ -154,7 +154,9 @@ def _tree_block(e, i: int, tabs: _Tables):
     return head + blocks
 
 
-def _crash(e, tabs: _Tables):
+def _tree(e, tabs: _Tables):
+    """Any element lowered as a tree of parts (crash composites, and rubber, hydraulic, screw coupling and
+    side buffers as one-part trees): ``consists.kernel.composites``."""
     if e.n_guards > 64:  # the buffer of consists.kernel.rhs.guard_values
         return None
     rows = [_tree_block(e, i, tabs) for i in range(e.n)]
@@ -169,8 +171,8 @@ def _crash(e, tabs: _Tables):
 
 
 _ELEMENTS = {FrictionReal: _friction_real, Spring: _spring, FrictionTheoretical: _friction_theoretical,
-             CouplerStack: _crash, CrumpleZone: _crash, Anticlimber: _crash, Parallel: _crash,
-             ScrewCoupling: _crash, Rubber: _crash, SideBuffers: _crash, Hydraulic: _crash}
+             CouplerStack: _tree, CrumpleZone: _tree, Anticlimber: _tree, Parallel: _tree,
+             ScrewCoupling: _tree, Rubber: _tree, SideBuffers: _tree, Hydraulic: _tree}
 
 
 def lower(system):

@@ -9,12 +9,11 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-import drawbar.buffers as buffers  # noqa: F401
-from drawbar.buffers.catalog import CATALOG
+from drawbar.consists.registry import catalog
 from drawbar.consists.scenario import ScenarioError, validate
 from tests.buffers.cycle import curve_energy
 from tests.conftest import run_doc
-from tests.engine.test_element_harness import test_element_harness as harness
+from tests.engine.element_harness import check_engagement, check_run
 
 ROOT = Path(__file__).resolve().parents[2]
 NEW = ["aar-standard-friction", "tf880-class", "rubber-pad-generic", "eocc-hydraulic", "en15551-a", "en15551-b",
@@ -22,10 +21,11 @@ NEW = ["aar-standard-friction", "tf880-class", "rubber-pad-generic", "eocc-hydra
 MPH = 0.44704
 
 
-@pytest.mark.parametrize("name", sorted(CATALOG))
+@pytest.mark.parametrize("name", sorted(catalog()))
 def test_every_catalog_entry_passes_the_harness(name):
-    p = CATALOG[name].params
-    harness(p.model, 0, p)
+    p = catalog()[name].params
+    check_engagement(p)
+    check_run(p)
 
 
 def drop_doc(mph, m=100e3):
@@ -41,7 +41,7 @@ def drop_doc(mph, m=100e3):
 
 
 def test_drop_test_peaks_rise_with_speed_and_bottom_out():
-    p = CATALOG["aar-standard-friction"].params
+    p = catalog()["aar-standard-friction"].params
     xl, fl = p.loading_stroke_m, p.loading_force_N
     peaks, strokes, kinds = [], [], []
     for mph in (4, 6, 8):
@@ -71,7 +71,7 @@ def test_cli_catalog_lists_every_entry_with_data():
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
     for name in NEW:
-        assert name in doc and doc[name]["source"] and doc[name]["params"]["model"] == CATALOG[name].params.model
+        assert name in doc and doc[name]["source"] and doc[name]["params"]["model"] == catalog()[name].params.model
     assert doc["en15551-b"]["params"]["buffer"]["model"] == "rubber"  # the member's data is listed too
     r = subprocess.run([sys.executable, "-m", "drawbar.service.cli", "catalog"], cwd=ROOT, capture_output=True, text=True,
                        timeout=120)

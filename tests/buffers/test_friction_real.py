@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from drawbar.buffers.catalog import CATALOG
+from drawbar.consists.registry import catalog
 from drawbar.consists.scenario import ScenarioError, validate
 from tests.buffers.cycle import curve_energy, wall_cycle
 from tests.conftest import pair_doc
 
-AAR = CATALOG["aar-standard-friction"].params.model_dump()
+AAR = catalog()["aar-standard-friction"].params.model_dump()
 XL, FL = AAR["loading_stroke_m"], AAR["loading_force_N"]
 XU, FU = AAR["unloading_stroke_m"], AAR["unloading_force_N"]
 FMAX = max(FL)
@@ -75,7 +75,7 @@ def test_velocity_blend_cycle():
 
 def test_tf880_class_reproduces_its_rating_point():
     """Impact energy = rated capacity 61.7 kJ: stroke 74.4 mm and force 2.52 MN (Miner TF-880 rating)."""
-    gear = CATALOG["tf880-class"].params.model_dump()
+    gear = catalog()["tf880-class"].params.model_dump()
     m = 60e3
     v = (2 * 61.7e3 / m) ** 0.5
     s, r = wall_cycle(gear, m, v, t_end=0.6)

@@ -7,7 +7,7 @@ import pytest
 from scipy.integrate import quad
 from scipy.optimize import brentq
 
-from drawbar.buffers.catalog import CATALOG
+from drawbar.consists.registry import catalog
 from drawbar.consists.scenario import ScenarioError, validate
 from tests.buffers.cycle import loop_area, wall_cycle
 from tests.conftest import pair_doc
@@ -94,7 +94,7 @@ def test_quasi_static_gas_spring_cycle():
 
 def test_eocc_catalog_unit_holds_a_near_constant_force():
     """The metering pin of the catalog EOCC is laid out for 1.43 MN at 10 mph with 50 t: check it."""
-    e = CATALOG["eocc-hydraulic"]
+    e = catalog()["eocc-hydraulic"]
     s, r = wall_cycle(e.params.model_dump(), 50e3, 4.47, t_end=0.6)
     mid = (r["u"] > 0.05) & (r["u"] < 0.3) & (r["w"] > 0)
     assert mid.sum() > 50, "no sample in the middle of the stroke"

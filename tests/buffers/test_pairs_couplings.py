@@ -4,7 +4,7 @@ coupling)."""
 import numpy as np
 import pytest
 
-from drawbar.buffers.catalog import CATALOG
+from drawbar.consists.registry import catalog
 from drawbar.consists.scenario import ScenarioError, validate
 from tests.buffers.cycle import loop_area, wall_cycle
 from tests.conftest import pair_doc
@@ -12,10 +12,10 @@ from tests.conftest import pair_doc
 
 @pytest.mark.parametrize("name", ["en15551-a", "en15551-c"])
 def test_side_buffer_pair_cycle(name):
-    p = CATALOG[name].params
+    p = catalog()[name].params
     b = p.buffer
     e_full = 2 * b.power_force_N * b.power_stroke_m / 3  # the pair's work to full stroke (n = 2)
-    assert abs(e_full - CATALOG[name].rated["capacity_J"]) < 1e-6 * e_full  # = 2 x category energy
+    assert abs(e_full - catalog()[name].rated["capacity_J"]) < 1e-6 * e_full  # = 2 x category energy
     m = 80e3
     ke = 0.6 * e_full
     s, r = wall_cycle(p.model_dump(), m, (2 * ke / m) ** 0.5, t_end=1.0)
@@ -33,7 +33,7 @@ def test_side_buffer_pair_cycle(name):
 def test_screw_coupling_end_cycle_is_elastic():
     """One coupling end in its own (stretch) coordinate: link alone to the preload, then link and
     draw gear in series, then the link alone; unloading on the same line, no energy absorbed."""
-    p = CATALOG["screw-coupling-uic"].params
+    p = catalog()["screw-coupling-uic"].params
     m, v = 40e3, 1.0
     s, r = wall_cycle(p.model_dump(), m, v, t_end=1.0)
     f = np.linspace(0.0, 1.2e6, 4001)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from drawbar.buffers.catalog import CATALOG
+from drawbar.consists.registry import catalog
 from drawbar.consists.builder import build
 from drawbar.consists.scenario import ScenarioError, validate
 from tests.buffers.cycle import curve_energy
@@ -23,7 +23,7 @@ def two_car_doc(front_gear, rear_gear, m, v, t_end=0.6, **vehicle):
 
 
 def tables(name):
-    p = CATALOG[name].params
+    p = catalog()[name].params
     return (np.array(p.loading_stroke_m), np.array(p.loading_force_N), np.array(p.unloading_stroke_m),
             np.array(p.unloading_force_N), p.k_lock_N_per_m)
 
@@ -101,12 +101,12 @@ def test_side_buffers_in_compression_screw_coupling_in_tension():
     s, rec = run_doc(doc)
     assert s["status"] == "complete", s["reason"]
     F, d, w = (rec.array(k)[:, 0] for k in ("force", "stroke", "stroke_rate"))  # inside the rake
-    bp = CATALOG["en15551-a"].params.buffer
+    bp = catalog()["en15551-a"].params.buffer
     comp = (d > 0) & (w / 2 >= bp.transition_speed_mps)  # each end sees half the stroke rate
     expect = 2 * bp.power_force_N * (d[comp] / 2 / bp.power_stroke_m) ** 2  # two buffers, two ends
     assert comp.sum() > 50
     assert np.all(np.abs(F[comp] - expect) < 0.01 * F.max())
-    sc = CATALOG["screw-coupling-uic"].params
+    sc = catalog()["screw-coupling-uic"].params
     ten = d < 0
     assert ten.sum() > 50 and F[ten].min() < -50e3, "the coupling must be stretched in this run"
     fgrid = np.linspace(0.0, 1.2 * -F[ten].min(), 2001)

@@ -149,7 +149,7 @@ def _randomise(system, rng):
     c.side[:] = rng.choice([-1, 0, 1], size=c.m)
     c.side[~c.has_draft & (c.side == -1)] = 0
     for g in c.groups.values():
-        modes = sorted(g.elem.modes)
+        modes = sorted(g.elem.mode_names)
         g.z[:, 0] = rng.choice(modes, size=g.elem.n)
         if g.z.shape[1] > 1:
             g.z[:, 1:] = rng.uniform(0.0, 0.03, size=(g.elem.n, g.z.shape[1] - 1))

@@ -12,12 +12,10 @@ router = APIRouter(tags=["catalog"])
 
 @router.get("/catalog", summary="the named units (draft gears, buffers, crash elements) with their data")
 def catalog() -> dict:
-    import drawbar.buffers as buffers  # noqa: F401  (registers the models)
-    import drawbar.crash as crash  # noqa: F401
-    from drawbar.buffers.catalog import CATALOG
+    from drawbar.consists.registry import catalog as units
 
     return {n: json_safe({"description": e.description, "model": e.params.model, "params": e.params.model_dump(),
-                        "rated": dict(e.rated), "source": e.source}) for n, e in CATALOG.items()}
+                        "rated": dict(e.rated), "source": e.source}) for n, e in units().items()}
 
 
 @router.get("/scenario-schema", summary="JSON schema of a scenario document")

@@ -40,13 +40,13 @@ class ModesRequest(BaseModel):
 
 @router.post("/modes", responses=ERRORS, summary="natural frequencies and mode shapes of a scenario's consist")
 def modes(body: ModesRequest, settings: SettingsDep) -> dict:
-    from drawbar.consists.modal import modes as _modes
+    from drawbar.consists.modal import natural_modes
 
     from ...intake import accept
 
     _, system = accept(body.scenario, settings)
     try:
-        r = _modes(system, body.stiffness, body.side, body.stroke_m)
+        r = natural_modes(system, body.stiffness, body.side, body.stroke_m)
     except (ValueError, NotImplementedError, ArithmeticError) as exc:  # a bad option, an element without a tangent
         raise ScenarioError([("stiffness", str(exc))]) from None
     return json_safe(r.to_dict())

@@ -1,40 +1,33 @@
-"""Crash-energy units in the shared catalog (``buffers.catalog``), with the sources of their numbers.
+"""Crash-energy units of the catalog, with the sources of their numbers: data, as in ``buffers/catalog.py``
+(parameters as tables; ``consists/registry.py`` validates them and joins both lists).
 
 Typical figures from docs/data-sources.md §3 (not normative; "verify" where the source says so). The
 generic multiple-unit ends below are *illustrative designs* sized with these figures, not products.
 """
 from __future__ import annotations
 
-from drawbar.buffers.catalog import CATALOG, CatalogEntry, register
-from drawbar.buffers.side_buffers import SideBuffersParams
-from drawbar.buffers.spring import SpringParams
+from drawbar.buffers.catalog import CatalogEntry
 
-from .anticlimber import AnticlimberParams
-from .coupler_stack import CouplerStackParams
-from .crumple_zone import CrumpleZoneParams
-from .deformation_tube import DeformationTubeParams
-from .parallel import ParallelParams
-from .shear_off import ShearOffParams
-
-TUBE = DeformationTubeParams(crush_force_N=1.2e6, elastic_stiffness_N_per_m=400e6, crush_stroke_m=0.20,
-                             k_solid_N_per_m=300e6)
+TUBE = {"model": "deformation_tube", "crush_force_N": 1.2e6, "elastic_stiffness_N_per_m": 400e6,
+        "crush_stroke_m": 0.20, "k_solid_N_per_m": 300e6}
 # reversible gear in front of the tube: bottoms at 0.8 MN after 80 mm, below the tube force
-GEAR = SpringParams(k_N_per_m=10e6, travel_m=0.08, k_solid_N_per_m=300e6)
-STACK = CouplerStackParams(gear=GEAR, tube=TUBE, shear_force_N=1.6e6)
+GEAR = {"model": "spring", "k_N_per_m": 10e6, "travel_m": 0.08, "k_solid_N_per_m": 300e6}
+STACK = {"model": "coupler_stack", "gear": GEAR, "tube": TUBE, "shear_force_N": 1.6e6}
 # coupler stroke up to shear-off: gear 80 mm + tube 200 mm + elastic/solid ~ 6 mm; anticlimbers 40 mm behind
 _STACK_STROKE = 0.08 + 1.2e6 / 400e6 + 0.20 + 0.4e6 / 300e6 + (1.6e6 - 0.8e6) / 300e6
 AC_GAP = round(_STACK_STROKE + 0.04, 3)
-CAB_ZONE = CrumpleZoneParams(crush_m=(0.02, 0.05, 0.60, 0.65, 0.90), force_N=(3.0e6, 2.5e6, 2.5e6, 5.0e6, 5.0e6),
-                             survival_stiffness_N_per_m=300e6)
-INNER_ZONE = CrumpleZoneParams(crush_m=(0.015, 0.04, 0.30), force_N=(2.2e6, 1.8e6, 1.8e6),
-                               survival_stiffness_N_per_m=300e6)
-OBSTACLE_15T = CrumpleZoneParams(crush_m=(0.7, 1.5), force_N=(4.5e6, 3.0e6), survival_stiffness_N_per_m=300e6)
+CAB_ZONE = {"model": "crumple_zone", "crush_m": [0.02, 0.05, 0.60, 0.65, 0.90],
+            "force_N": [3.0e6, 2.5e6, 2.5e6, 5.0e6, 5.0e6], "survival_stiffness_N_per_m": 300e6}
+INNER_ZONE = {"model": "crumple_zone", "crush_m": [0.015, 0.04, 0.30], "force_N": [2.2e6, 1.8e6, 1.8e6],
+              "survival_stiffness_N_per_m": 300e6}
+OBSTACLE_15T = {"model": "crumple_zone", "crush_m": [0.7, 1.5], "force_N": [4.5e6, 3.0e6],
+                "survival_stiffness_N_per_m": 300e6}
 
 _COUPLER_SRC = ("tube 1.2 MN x 200 mm = 240 kJ: Oleo deformation tubes (published vendor figure); shear-off 1.6 MN: "
                 "not found in sources, chosen inside crash.md's 1.2..2 MN and above the tube force (Scharfenberg "
                 "Type 10 compression 1.5 MN, vendor brochure) - verify; gear 10 MN/m x 80 mm illustrative")
 
-for entry in (
+ENTRIES: list[CatalogEntry] = [
     CatalogEntry(
         name="deformation-tube-1.2MN", description="Deformation tube, 1.2 MN over 200 mm (240 kJ)",
         params=TUBE, source="Oleo 'Deformation tubes' (docs/data-sources.md 3.2, published vendor figure); "
@@ -42,7 +35,7 @@ for entry in (
         rated={"max_force_N": 1.2e6, "travel_m": 0.20, "capacity_J": 240e3}),
     CatalogEntry(
         name="shear-off-1.6MN", description="Coupler shear-off bracket releasing at 1.6 MN",
-        params=ShearOffParams(shear_force_N=1.6e6, stiffness_N_per_m=500e6),
+        params={"model": "shear_off", "shear_force_N": 1.6e6, "stiffness_N_per_m": 500e6},
         source="release force not found (docs/data-sources.md 3.2: must exceed the coupler's service compression, "
                "e.g. > 1.5 MN for Scharfenberg Type 10): recalled-verify",
         rated={"max_force_N": 1.6e6}),
@@ -63,20 +56,21 @@ for entry in (
         rated={"travel_m": 0.30, "capacity_J": 0.54e6}),
     CatalogEntry(
         name="anticlimber-cab", description=f"Anticlimber {AC_GAP * 1e3:.0f} mm behind the coupler face, cab crumple zone behind",
-        params=AnticlimberParams(gap_m=AC_GAP, structure=CAB_ZONE),
+        params={"model": "anticlimber", "gap_m": AC_GAP, "structure": CAB_ZONE},
         source="gap = coupler stroke to shear-off + 40 mm after push-back (crash.md: 'a few tens of mm'); illustrative"),
     CatalogEntry(
         name="emu-cab-end", description="Multiple-unit cab end: coupler stack in parallel with anticlimber + cab crumple zone",
-        params=ParallelParams(parts=(STACK, AnticlimberParams(gap_m=AC_GAP, structure=CAB_ZONE))),
+        params={"model": "parallel", "parts": [STACK, {"model": "anticlimber", "gap_m": AC_GAP, "structure": CAB_ZONE}]},
         source=_COUPLER_SRC + "; crumple zone: see crumple-zone-cab"),
     CatalogEntry(
         name="emu-inner-end", description="Multiple-unit inner end: coupler stack in parallel with anticlimber + inner zone",
-        params=ParallelParams(parts=(STACK, AnticlimberParams(gap_m=AC_GAP, structure=INNER_ZONE))),
+        params={"model": "parallel", "parts": [STACK, {"model": "anticlimber", "gap_m": AC_GAP,
+                                                        "structure": INNER_ZONE}]},
         source=_COUPLER_SRC + "; crumple zone: see crumple-zone-inner"),
     CatalogEntry(
         name="wagon-80t-side-buffers", description="80 t freight wagon side-buffer pair, linear to 1.18 MN at 105 mm",
-        params=SideBuffersParams(buffer=SpringParams(k_N_per_m=0.59e6 / 0.105, travel_m=0.105, k_solid_N_per_m=100e6),
-                                 n_parallel=2),
+        params={"model": "side_buffers", "n_parallel": 2,
+                "buffer": {"model": "spring", "k_N_per_m": 0.59e6 / 0.105, "travel_m": 0.105, "k_solid_N_per_m": 100e6}},
         source="0 -> 1.18 MN at 105 mm for the pair: sflabbe/railway-impact-simulator data/en15227/interfaces.yaml "
                "('EN15227-inspired, not compliance', secondary code); 105 mm stroke EN 15551 abstract; solid "
                "stiffness per buffer illustrative",
@@ -88,6 +82,4 @@ for entry in (
         source="sflabbe/railway-impact-simulator data/en15227/interfaces.yaml 'min curve' (secondary code); the "
                "standard's annex curve was not found - verify",
         rated={"travel_m": 1.5}),
-):
-    if entry.name not in CATALOG:  # importing twice (reload) must not fail
-        register(entry)
+]
