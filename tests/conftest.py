@@ -1,6 +1,8 @@
 """Shared helpers: scenarios as dicts, run through the public API (scenario in, results out)."""
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -30,9 +32,27 @@ class ListRecorder:
         return np.array([getattr(s, name) for s in self.samples])
 
 
+def _numba_missing() -> str | None:
+    """Why the compiled kernel cannot load here (numba not importable), or None."""
+    try:
+        import numba  # noqa: F401
+    except ImportError as exc:
+        return str(exc)
+    return None
+
+
+NUMBA_MISSING = _numba_missing()
+
+
 def pytest_sessionstart(session):
     """Compile (first run after a change) or load the numba kernel once, before any test: worker and
-    server processes started by tests then find it in numba's cache instead of compiling in parallel."""
+    server processes started by tests then find it in numba's cache instead of compiling in parallel.
+
+    Skipped without numba (the reference path runs everything; tests of the compiled path skip through
+    ``kernel``) or with ``DRAWBAR_TEST_WARM_UP=0`` (the kernel then compiles on first use, if a test
+    needs it: a run of tests that do not, e.g. ``tests/service/test_sweep.py -k spec``, starts at once)."""
+    if NUMBA_MISSING is not None or os.environ.get("DRAWBAR_TEST_WARM_UP", "1") == "0":
+        return
     from drawbar.consists.kernel import warm_up
 
     warm_up()
@@ -45,8 +65,16 @@ KERNELS = ("compiled", "reference")
 
 @pytest.fixture(params=KERNELS)
 def kernel(request):
-    """A test that takes ``kernel`` runs once per evaluation path."""
+    """A test that takes ``kernel`` runs once per evaluation path (the compiled one skips without numba)."""
     return request.param
+
+
+def pytest_runtest_setup(item):
+    """Without numba, a test parametrised onto the compiled path (the ``kernel`` fixture or a
+    ``parametrize("kernel", KERNELS)``) is skipped; everything else runs on the reference path."""
+    callspec = getattr(item, "callspec", None)
+    if NUMBA_MISSING is not None and callspec is not None and callspec.params.get("kernel") == "compiled":
+        pytest.skip(f"numba is not available: {NUMBA_MISSING}")
 
 
 def run_doc(doc: dict, rtol_factor: float = 1.0, kernel: str | None = None):
