@@ -82,15 +82,6 @@ class HydraulicParams(ElementParams):
                 raise ValueError("spring_k_N_per_m is for a mechanical spring; a gas spring takes gas_column_m")
         return self
 
-    def orifice_c(self, u):
-        """``c(u)`` in N s^2/m^2 (vectorised over strokes)."""
-        u = np.asarray(u, float)
-        if self.c_Ns2_per_m2 is not None:
-            return np.full_like(u, self.c_Ns2_per_m2)
-        ao = (np.full_like(u, self.orifice_area_m2) if self.orifice_area_m2 is not None
-              else np.interp(u, self.metering_stroke_m, self.metering_area_m2))
-        return self.oil_density_kg_per_m3 * self.piston_area_m2**3 / (2 * self.discharge_coefficient**2 * ao**2)
-
 
 class Hydraulic(SolidStopModes, Element):
     model = "hydraulic"
