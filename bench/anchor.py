@@ -30,9 +30,11 @@ from numba import njit  # noqa: E402
 from bench.run import _run, pb1_doc  # noqa: E402
 
 DT_S = 1e-4
-# Stiffness of a locked gear unit in the anchor (Drawbar's lock is rigid): ~37x the loading line of
-# the gear below, so a locked connection is close to rigid, and dt * omega_max ~ 0.02 (stable, accurate).
-K_LOCK_N_PER_M = 1e9
+# Stiffness of a locked gear unit in the anchor (Drawbar's lock is rigid): ~3700x the loading line of
+# the gear below, so a locked connection is close to rigid, while dt * omega_max = dt 2 sqrt(k_lock /
+# (2 m_wagon)) ~ 0.14 stays far inside the explicit limit 2. On PB1's chain the train's peak
+# compression moves by 8 %, 2.7 %, 0.6 % from Drawbar's at 1e9, 1e10, 1e11 (measured, 150 wagons).
+K_LOCK_N_PER_M = 1e11
 # MT-2 as a theoretical characteristic: the catalog entry `mt2-theoretical` (buffers/catalog.py,
 # docs/data-sources.md §1.2: 2.27 MN at 83 mm, absorption >= 80 %; docs/models.md typical ranges).
 ANCHOR_GEAR = {"model": "friction_theoretical", "kL_N_per_m": 2.27e6 / 0.083, "eta": 0.8, "travel_m": 0.083,

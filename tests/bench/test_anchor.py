@@ -1,5 +1,5 @@
 """The fixed-step anchor of bench/anchor.py against what it did not compute: momentum conservation,
-the closed forms of slack closing under a constant drag and of a two-car impact through theoretical
+the closed forms of slack closing under a constant force and of a two-car impact through theoretical
 friction gears (docs/verification.md V2: peak ``v sqrt(mu k)``, restitution ``sqrt(kU/kL)``), and
 Drawbar's stopping times on a short braked train. No timing is asserted."""
 import numpy as np
@@ -39,13 +39,20 @@ def test_momentum_conserved_without_external_forces():
     assert np.ptp(out["v_mps"]) < np.ptp(chain["v0_mps"])  # friction gears took relative motion out
 
 
-def test_slack_closes_at_the_closed_form_time():
-    """Both cars at 3 m/s, the rear braked by a constant force F (mu = 1, full at once): the tension
-    slack s closes when F t^2 / (2 m_rear) = s."""
+@pytest.mark.parametrize("how", ["pull_front", "brake_rear"])
+def test_slack_closes_at_the_closed_form_time(how):
+    """Both cars at 3 m/s, a constant force F on one of them: a pull on the front car (a negative
+    Davis A, tanh(v / v_reg) = 1 at this speed) or the rear's brake (mu = 1, full at once). The
+    tension slack s closes when F t^2 / (2 m) = s, m the mass of the car the force acts on."""
     F, s = 90e3, 0.02
     chain = _two_cars(slack_t=s)
-    chain["brake_full_N"] = np.array([0.0, F])
-    t_c = np.sqrt(2 * s * chain["inertial_kg"][1] / F)
+    if how == "pull_front":
+        chain["A_N"] = np.array([-F, 0.0])
+        m = chain["inertial_kg"][0]
+    else:
+        chain["brake_full_N"] = np.array([0.0, F])
+        m = chain["inertial_kg"][1]
+    t_c = np.sqrt(2 * s * m / F)
     before = run_anchor(chain, t_end_s=t_c - 5 * DT_S)
     after = run_anchor(chain, t_end_s=t_c + 5 * DT_S)
     assert before["max_tension_N"][0] == 0.0 and after["max_tension_N"][0] > 0.0
