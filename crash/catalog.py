@@ -24,7 +24,7 @@ OBSTACLE_15T = {"model": "crumple_zone", "crush_m": [0.7, 1.5], "force_N": [4.5e
                 "survival_stiffness_N_per_m": 300e6}
 
 _COUPLER_SRC = ("tube 1.2 MN x 200 mm = 240 kJ: Oleo deformation tubes (published vendor figure); shear-off 1.6 MN: "
-                "not found in sources, chosen inside crash.md's 1.2..2 MN and above the tube force (Scharfenberg "
+                "not found in sources, chosen inside the 1.2..2 MN of docs/physics.md §6 and above the tube force (Scharfenberg "
                 "Type 10 compression 1.5 MN, vendor brochure) - verify; gear 10 MN/m x 80 mm illustrative")
 
 ENTRIES: list[CatalogEntry] = [
@@ -48,16 +48,18 @@ ENTRIES: list[CatalogEntry] = [
                                              "5 MN second stage to 0.9 m (about 2.8 MJ)",
         params=CAB_ZONE,
         source="plateau 2-3 MN over 600 mm: RailwayNews 'Sacrificial safety' (secondary); 0.5..1+ MJ per zone: "
-               "crash.md (recalled-verify); second stage sized for the 15 t obstacle peak (4.5 MN) - illustrative",
+               "docs/physics.md §6, docs/data-sources.md 3.3 (recalled-verify); second stage sized for the 15 t "
+               "obstacle peak (4.5 MN) - illustrative",
         rated={"travel_m": 0.90, "capacity_J": 2.8e6}),
     CatalogEntry(
         name="crumple-zone-inner", description="Inner-end crumple zone: 2.2 MN peak, 1.8 MN plateau to 0.3 m (~0.54 MJ)",
-        params=INNER_ZONE, source="crash.md 1.5..3 MN plateau, 0.5..1+ MJ per zone (recalled-verify); illustrative",
+        params=INNER_ZONE, source="docs/physics.md §6, docs/data-sources.md 3.3: 1.5..3 MN plateau, 0.5..1+ MJ per zone "
+                                 "(recalled-verify); illustrative",
         rated={"travel_m": 0.30, "capacity_J": 0.54e6}),
     CatalogEntry(
         name="anticlimber-cab", description=f"Anticlimber {AC_GAP * 1e3:.0f} mm behind the coupler face, cab crumple zone behind",
         params={"model": "anticlimber", "gap_m": AC_GAP, "structure": CAB_ZONE},
-        source="gap = coupler stroke to shear-off + 40 mm after push-back (crash.md: 'a few tens of mm'); illustrative"),
+        source="gap = coupler stroke to shear-off + 40 mm after push-back (docs/physics.md §6: a few tens of millimetres); illustrative"),
     CatalogEntry(
         name="emu-cab-end", description="Multiple-unit cab end: coupler stack in parallel with anticlimber + cab crumple zone",
         params={"model": "parallel", "parts": [STACK, {"model": "anticlimber", "gap_m": AC_GAP, "structure": CAB_ZONE}]},
