@@ -190,6 +190,11 @@ class Element(ABC):
         """Linear viscous damping for ``C = T^T c T`` (0 unless the model has a viscous term)."""
         return np.zeros(self.n)
 
+    def locked_stiffness_N_per_m(self) -> np.ndarray | None:
+        """Stiffness of a locked branch (friction gears) for the modes' ``locked`` option, ``inf`` for a
+        rigid lock; None (default): no locked branch, the loading tangent stands."""
+        return None
+
     def describe(self, u: np.ndarray, z: np.ndarray) -> list[list[dict]]:
         """Per instance its parts ``{part, kind, stored_J, dissipated_J, ...}`` for the energy budget.
 

@@ -154,6 +154,7 @@ class FrictionReal(Element):
         self.vref = self.col("friction_rate_speed_mps")
         self.any_rate = bool(np.any(self.c > 0) or np.any(self.gain > 0))
         self.fL_T = self.FL(self.T)
+        self._last_quasi = None  # (u, w, quasi-static forces) of the last force call, for its guards
 
     def initial_state(self):
         z = np.zeros((self.n, self.n_state))
@@ -190,7 +191,7 @@ class FrictionReal(Element):
 
     def guards(self, u, w, f, z):
         m = z[:, 0]
-        last = getattr(self, "_last_quasi", None)
+        last = self._last_quasi
         # the same arrays as the force call of this evaluation (z changes only in reset, after guards)
         fq, fl, fu = last[2] if last is not None and last[0] is u and last[1] is w else self._quasi(u, w, z)
         Kw = self.K * w
@@ -235,6 +236,9 @@ class FrictionReal(Element):
             z[i, 0] = TRANSITION
             return "solid_released"
         raise RuntimeError(f"friction_real: no transition for mode {m} guard {k}")
+
+    def locked_stiffness_N_per_m(self):
+        return self.K.copy()
 
     def stored(self, u, z):
         m = z[:, 0]

@@ -64,6 +64,9 @@ class FrictionTheoretical(Element):
         self.ks = self.col("k_solid_N_per_m")
         self.f_bottom = self.kL * self.travel
 
+    def locked_stiffness_N_per_m(self):
+        return np.full(self.n, np.inf)  # locks rigidly
+
     def force(self, u, w, z):
         m = z[:, 0]
         k = np.where(m == UNLOADING, self.kU, self.kL)

@@ -8,8 +8,8 @@ Each connection's ``k`` comes from its element through the element protocol (``b
 * ``stiffness="loading"``: the tangent of the element's force at the linearisation stroke ``u_lin``
   (default 0, the unloaded initial state), at zero stroke rate, by a one-sided difference of
   ``force(u, 0, z)`` in the element's initial mode;
-* ``stiffness="locked"``: the locked stiffness of friction gears (``k_lock_N_per_m`` of a real
-  characteristic); a theoretical friction gear locks rigidly, so its connection becomes a rigid link
+* ``stiffness="locked"``: the locked stiffness of friction gears (the element hook
+  ``locked_stiffness_N_per_m``: ``k_lock_N_per_m`` of a real characteristic); a theoretical friction gear locks rigidly, so its connection becomes a rigid link
   that joins its two bodies (the eigenproblem is then reduced to the groups of bodies that move
   together). Elements without a locked branch keep their loading tangent.
 
@@ -81,13 +81,11 @@ def element_stiffness(params, stiffness: str = "loading", u_lin_m: float = 0.0) 
         raise ValueError(f"stiffness: expected one of {STIFFNESS_CHOICES}, got {stiffness!r}")
     if u_lin_m < 0:
         raise ValueError(f"u_lin_m: expected >= 0 (element compression), got {u_lin_m}")
-    if stiffness == "locked":
-        k_lock = getattr(params, "k_lock_N_per_m", None)
-        if k_lock is not None:
-            return float(k_lock)
-        if params.model == "friction_theoretical":
-            return np.inf
     elem = family_of(params)([params])
+    if stiffness == "locked":
+        k_lock = elem.locked_stiffness_N_per_m()
+        if k_lock is not None:
+            return float(k_lock[0])
     z = elem.initial_state()
     if elem.rigid(z)[0]:  # starts locked (a rigid-plastic element): a rigid link
         return np.inf
