@@ -129,6 +129,12 @@ class ConnectionSet:
         w = np.where(active, fac * dd[g.conn], 0.0)
         return sgn, active, u, w
 
+    def element_strokes(self, key: str, d, dd):
+        """``(u, w)`` of every instance of element group ``key``: its own compression coordinate and
+        rate at connection strokes ``d`` and rates ``dd`` (the rest stroke where its side is not engaged)."""
+        _, _, u, w = self._local(self.groups[key], d, dd)
+        return u, w
+
     def forces(self, d, dd):
         """Compliant forces (signed, N), rigid mask, signed admissible bounds of rigid connections,
         and a cache for :meth:`guards`."""

@@ -9,6 +9,9 @@ each window keeps its corners.
 It also tracks, at every sample (not decimated), the energy put into each connection over one load
 cycle: work ``W = stored + dissipated`` minus its value when the force last was zero or changed sign.
 Its maximum over the run is compared with a gear's rated capacity in the coupler-force report.
+
+With air brakes (``RunMeta.brake_level``) each window's regular sample also keeps every body's brake
+level at its time (fraction of a full application, NaN for a body without air brake): ``array("brake")``.
 """
 from __future__ import annotations
 
@@ -33,7 +36,7 @@ class HistoryRecorder:
         self.events: list[Event] = []
         self.status: tuple[str, str] | None = None
         self._rows: dict[str, list] = {k: [] for k in (
-            "t", "x", "v", "force", "stroke", "fmax", "fmax_t", "fmax_stroke", "fmin", "fmin_t", "fmin_stroke")}
+            "t", "x", "v", "brake", "force", "stroke", "fmax", "fmax_t", "fmax_stroke", "fmin", "fmin_t", "fmin_stroke")}
         self._win = None
         self._cur = None
         self._last: Sample | None = None
@@ -41,10 +44,12 @@ class HistoryRecorder:
         self.cycle_energy_max_J: np.ndarray | None = None
         self._w0 = None
         self._sgn = None
+        self._brake = None
 
     # --- Recorder protocol --------------------------------------------------------------------
     def start(self, meta: RunMeta) -> None:
         self.meta = meta
+        self._brake = meta.brake_level
         if self.rate is None:
             self.rate = meta.output_rate_hz
         m = len(meta.connection_names)
@@ -110,13 +115,16 @@ class HistoryRecorder:
         r["t"].append(s.t)
         r["x"].append(np.asarray(s.x, float))
         r["v"].append(np.asarray(s.v, float))
+        if self._brake is not None:
+            r["brake"].append(np.asarray(self._brake(s.t), float))
         r["force"].append(np.asarray(s.force, float))
         r["stroke"].append(np.asarray(s.stroke, float))
         for key in ("fmax", "fmax_t", "fmax_stroke", "fmin", "fmin_t", "fmin_stroke"):
             r[key].append(c[key])
 
     def array(self, name: str) -> np.ndarray:
-        """``t`` (K,), ``x``/``v`` (K, n), ``force``/``stroke``/``fmax``/``fmin``/... (K, m)."""
+        """``t`` (K,), ``x``/``v`` (K, n), ``brake`` (K, n) with air brakes (else empty),
+        ``force``/``stroke``/``fmax``/``fmin``/... (K, m)."""
         rows = self._rows[name]
         if name == "t":
             return np.asarray(rows, dtype=float)

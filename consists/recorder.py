@@ -7,7 +7,7 @@ Sign convention: connection stroke and force are positive in compression (buff).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol, Sequence
+from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
@@ -27,6 +27,12 @@ class RunMeta:
     t_end_s: float
     output_rate_hz: float
     versions: dict = field(default_factory=dict)  # package -> version
+    # what the reports need of the assembled train, so that they read the run and not the engine's objects
+    connection_units: np.ndarray | None = None  # (m,) identical units in series (a gear at each car end)
+    connection_slack_m: np.ndarray | None = None  # (m, 2) free slack or initial gap before the gear: buff, draft side
+    # the air-brake level of each body at time t (fraction of a full application, NaN for a body without air
+    # brake), a function of time alone (consists/forces/pneumatic.py); None when the train has no air brakes
+    brake_level: Callable[[float], np.ndarray] | None = None
 
 
 @dataclass(frozen=True)

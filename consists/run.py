@@ -6,6 +6,7 @@ import importlib.metadata as md
 import numpy as np
 
 from .builder import BuildInfo, build
+from .forces.assemble import brake_level_of
 from .kernel import KernelUnavailable, attach
 from .integrator import Integrator, RunResult, SolverOptions
 from .recorder import NullRecorder, Recorder, RunMeta
@@ -43,6 +44,10 @@ def simulate(sc: Scenario, text: str = "", recorder: Recorder | None = None, pro
         body_kinds=[b.vt.kind for b in info.bodies], connection_names=system.conns.names,
         connection_bodies=np.stack([system.front, system.rear], axis=1), t_end_s=sc.run.t_end_s,
         output_rate_hz=sc.run.output_rate_hz, versions=_versions(),
+        connection_units=system.conns.scale.copy(),
+        connection_slack_m=np.array([(c.slack_compression_m, c.slack_tension_m) for c in system.conns.specs],
+                                    dtype=float).reshape(-1, 2),
+        brake_level=brake_level_of(system.external, system.n),
     ))
     try:
         result = Integrator(system, solver_options(sc, rtol_factor), rec, progress).run(sc.run.t_end_s)

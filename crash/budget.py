@@ -8,9 +8,9 @@ deceleration over the collision pulse (5 g criterion for the survival space, EN 
 docs/data-sources.md §3.1: a preset criterion, verify before quoting); per zone: crush used versus available and crush
 beyond the zone (survival space); the stage timeline of every interface.
 
-:func:`energy_budget` builds the dict (``summary.json`` key ``energy_budget``); the files
-(``energy_budget.csv``, the ``summary.json`` key, the ``report.html`` section) are written by
-:func:`logs.budget_report.write_energy_budget`. Engine floor: no ``logs``/``service``.
+:func:`energy_budget` builds the dict, the ``summary.json`` key ``energy_budget`` (put there by
+``logs.report.build_summary``); ``energy_budget.csv`` and the ``report.html`` section are written from
+the summary by ``logs.budget_report``. Engine floor: no ``logs``/``service``.
 """
 from __future__ import annotations
 
@@ -45,6 +45,8 @@ def _vehicle_of(system, j: int, part: dict) -> str | None:
     if system.fixed[system.rear[j]]:
         return front
     return None
+
+
 def _connection_parts(system, j: int, d, dd) -> list[dict]:
     cs = system.conns
     n_units = int(cs.scale[j])
@@ -57,7 +59,7 @@ def _connection_parts(system, j: int, d, dd) -> list[dict]:
             continue
         key, gi = ref
         g = cs.groups[key]
-        _, active, u, w = cs._local(g, d, dd)
+        u, _ = cs.element_strokes(key, d, dd)
         rep = g.elem.describe(u, g.z)[gi]
         for unit in range(n_units):
             for p in rep:

@@ -2,7 +2,7 @@
 labelled pandas objects, open a run folder written earlier, run a sweep.
 
 Runs go through the same engine entry points as the CLI (:func:`drawbar.consists.run.simulate` and
-:func:`~drawbar.consists.run.summary`); a run with ``out`` goes through
+:func:`drawbar.logs.report.build_summary`, the one builder of ``summary.json``); a run with ``out`` goes through
 :func:`drawbar.service.runner.run_to_dir`, so its folder is the one ``drawbar run`` writes. Series are
 the decimated histories of :class:`drawbar.consists.history.HistoryRecorder` (output-rate windows,
 each window's first sample plus its force extremes, docs/outputs.md), or the same records read back
@@ -398,17 +398,12 @@ def _connections_from_folder(folder: Path, doc: dict) -> pd.DataFrame:
     return df.set_index("connection")
 
 
-def _in_memory_report(result, system, info, sc, doc, history) -> Callable[[], str]:
+def _in_memory_report(sc, doc, history) -> Callable[[], str]:
     def build() -> str:
-        from drawbar.logs.report import write_reports
+        from drawbar.logs.report import write_report_html
 
         with tempfile.TemporaryDirectory(prefix="drawbar-report-") as tmp:
-            d = copy.deepcopy(doc)
-            write_reports(tmp, result, system, info, sc, d, history)
-            if sc.scenario.kind == "collision":
-                from drawbar.logs.budget_report import write_energy_budget
-
-                write_energy_budget(tmp, result, system, info, sc, d, history)
+            write_report_html(tmp, sc, doc, history)
             return (Path(tmp) / "report.html").read_text(encoding="utf-8")
     return build
 
@@ -422,7 +417,7 @@ def run(scenario, out: str | os.PathLike | None = None, outputs: Iterable[str] |
     and the recordings named in ``outputs``: ``"mcap"`` (``run.mcap``) and ``"rrd"`` (``run.rrd``),
     both by default as in the CLI. ``progress(t_s, t_end_s)`` is called as the run advances."""
     from drawbar.consists.history import HistoryRecorder
-    from drawbar.logs.report import coupler_table
+    from drawbar.logs.report import build_summary, table_of
 
     sc = load(scenario)
     model = sc.model
@@ -432,16 +427,12 @@ def run(scenario, out: str | os.PathLike | None = None, outputs: Iterable[str] |
         if outputs:
             raise ValueError(f"outputs {sorted(outputs)} are files: give out=FOLDER to write them")
         from drawbar.consists.recorder import MultiRecorder
-        from drawbar.consists.run import simulate, summary
+        from drawbar.consists.run import simulate
 
         result, system, info = simulate(model, sc.text, MultiRecorder([history, energy]), progress)
-        doc = summary(result, system, model)
-        if model.scenario.kind == "collision":  # as the CLI: the budget is a collision's section
-            from drawbar.crash.budget import energy_budget
-
-            doc["energy_budget"] = energy_budget(result, system, info, model, history)
-        table = coupler_table(result, system, info, model, history).set_index("connection")
-        report = _in_memory_report(result, system, info, model, doc, history)
+        doc = build_summary(result, system, info, model, history)  # the summary.json a folder would hold
+        table = table_of(doc).set_index("connection")
+        report = _in_memory_report(model, doc, history)
         folder = None
         names = (list(system.body_names), list(system.conns.names))
     else:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import functools
+import html
 import json
 import math
 import platform
@@ -125,3 +126,47 @@ def _event_text(e: Event) -> str:
             parts.append(f"{k}={val}")
     tail = (": " + ", ".join(parts)) if parts else ""
     return f"{e.kind} {e.element} at t={e.t:.6f} s{tail}"
+
+
+# --- shared by the report writers (logs.report, logs.budget_report) ------------------------------
+
+def run_meta(history):
+    """The run's metadata as the history recorded it (the train as the outputs see it)."""
+    meta = getattr(history, "meta", None)
+    if meta is None or meta.connection_units is None:
+        raise ValueError("the report reads the run through the HistoryRecorder that recorded it "
+                         "(consists.history): pass that history")
+    return meta
+
+
+def gear_stroke(d, off_c: float, off_t: float):
+    """The stroke the gear itself takes (compression +): the connection's stroke less its free slack
+    or initial gap, zero inside it; so a loop at an impact interface does not start at the gap."""
+    d = np.asarray(d, float)
+    return np.where(d > off_c, d - off_c, np.where(d < -off_t, d + off_t, 0.0))
+
+
+def fig_section(sid: str, title: str, guide: str, b64: str) -> str:
+    """A report section: heading, the inline PNG and its one-line reading guide (kept adjacent)."""
+    esc = html.escape
+    return (f"<section id='{sid}'><h2>{esc(title)}</h2><img alt='{esc(title)}' src='data:image/png;base64,{b64}'>"
+            f"<p class='guide'>{esc(guide)}</p></section>")
+
+
+def html_table(rows: list[dict], cols: list[tuple[str, str, str | None]], cls: str = "t") -> str:
+    """An HTML table of ``rows`` with readable headers and a fixed format per column ('–' for none)."""
+    esc = html.escape
+    head = "".join(f"<th>{esc(h)}</th>" for h, _, _ in cols)
+    body = []
+    for r in rows:
+        cells = []
+        for _, key, fmt in cols:
+            v = r.get(key)
+            if v is None or (isinstance(v, float) and not np.isfinite(v)):
+                cells.append("<td>–</td>")
+            elif fmt is None:
+                cells.append(f"<td class='l'>{esc(str(v))}</td>")
+            else:
+                cells.append(f"<td>{esc(fmt.format(v))}</td>")
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    return f"<div class='scroll'><table class='{cls}'><tr>{head}</tr>{''.join(body)}</table></div>"

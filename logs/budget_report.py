@@ -1,18 +1,18 @@
-"""Energy-budget files of a collision run: ``energy_budget.csv``, the ``energy_budget`` key of
-``summary.json`` and an HTML section (stacked bar of energy per interface, force-crush plots) in
-``report.html``. The budget itself is computed by :func:`crash.budget.energy_budget` (engine floor).
+"""Energy-budget outputs of a collision run, from the ``energy_budget`` section of ``summary.json``
+(computed by :func:`crash.budget.energy_budget`, engine floor; put into the summary by
+``logs.report.build_summary``): ``energy_budget.csv`` and the HTML section of ``report.html`` (where KE0
+went, energy per interface, force-crush plots, crush per zone, deceleration pulses).
 """
 from __future__ import annotations
 
 import base64
 import csv
 import io
-import json
 from pathlib import Path
 
 import numpy as np
 
-from drawbar.crash.budget import energy_budget
+from drawbar.logs._common import fig_section as _fig_section, gear_stroke, html_table as _table, run_meta
 from drawbar.logs.files import write_atomic
 
 
@@ -43,13 +43,7 @@ def _png(fig) -> str:
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
-def _table(rows, cols) -> str:
-    from drawbar.logs.report import _table as table
-
-    return table(rows, cols)
-
-
-def budget_html(b: dict, history=None, system=None) -> str:
+def budget_html(b: dict, history=None) -> str:
     """Self-contained HTML section: where KE0 went (one partition bar), energy per interface, force-crush
     plots of the gear/crash stroke, crush used against available per zone, each car's deceleration pulse."""
     import matplotlib
@@ -57,7 +51,6 @@ def budget_html(b: dict, history=None, system=None) -> str:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from drawbar.logs.report import _fig_section, gear_stroke
 
     ke0 = max(b["initial_kinetic_J"], 1.0)
     itfs = [i for i in b["interfaces"] if i["work_J"] > 1e-6 * ke0]
@@ -109,9 +102,8 @@ def budget_html(b: dict, history=None, system=None) -> str:
         fig, axes = plt.subplots(1, len(worst), figsize=(min(2.5 * len(worst), 10), 2.8), squeeze=False)
         for ax, itf in zip(axes[0], worst):
             _, dd, ff = history.loop(itf["index"])
-            if system is not None:
-                spec = system.conns.specs[itf["index"]]
-                dd = gear_stroke(dd, spec.slack_compression_m, spec.slack_tension_m)
+            off_c, off_t = run_meta(history).connection_slack_m[itf["index"]]
+            dd = gear_stroke(dd, off_c, off_t)
             ax.plot(dd * 1e3, ff / 1e6, lw=0.8)
             ax.set_title(itf["interface"], fontsize=7)
             ax.set_xlabel("stroke (mm), gap excluded", fontsize=8)
@@ -136,10 +128,10 @@ def budget_html(b: dict, history=None, system=None) -> str:
                                   _png(fig)))
         plt.close(fig)
     cars = [c for c in (b["cars"] or []) if c.get("assessed", True)]
-    if cars and history is not None and hasattr(history, "array") and history.array("t").size > 2 and system is not None:
+    if cars and history is not None and hasattr(history, "array") and history.array("t").size > 2:
         t, v = history.array("t"), history.array("v")
         a = np.gradient(v, t, axis=0) / 9.80665
-        names = list(system.body_names)
+        names = list(run_meta(history).body_names)
         fig, ax = plt.subplots(figsize=(9, 3.4))
         for c in cars[:8]:
             i = names.index(c["car"])
@@ -175,25 +167,6 @@ def budget_html(b: dict, history=None, system=None) -> str:
     )
 
 
-def write_energy_budget(out_dir, result, system, info, sc, doc: dict | None = None, history=None) -> str:
-    """Write ``energy_budget.csv``, merge ``energy_budget`` into ``summary.json`` (atomically) and add the
-    HTML section to ``report.html`` if there is one (else ``energy_budget.html``). Returns the fragment."""
-    out = Path(out_dir)
-    b = energy_budget(result, system, info, sc, history)
-    write_atomic(out / "energy_budget.csv", budget_csv(b))
-    summ = out / "summary.json"
-    cur = json.loads(summ.read_text(encoding="utf-8")) if summ.is_file() else dict(doc or {})
-    cur["energy_budget"] = b
-    write_atomic(summ, json.dumps(cur, indent=2, allow_nan=True))
-    if doc is not None:
-        doc["energy_budget"] = b
-    frag = budget_html(b, history, system)
-    rep = out / "report.html"
-    if rep.is_file():
-        html = rep.read_text(encoding="utf-8")
-        k = html.rfind("</body>")
-        html = html[:k] + frag + html[k:] if k >= 0 else html + frag
-        write_atomic(rep, html)
-    else:
-        write_atomic(out / "energy_budget.html", f"<!doctype html><html><body>{frag}</body></html>")
-    return frag
+def write_energy_budget(out_dir, summary_doc: dict) -> None:
+    """``energy_budget.csv`` from the summary's ``energy_budget`` section (a collision run's)."""
+    write_atomic(Path(out_dir) / "energy_budget.csv", budget_csv(summary_doc["energy_budget"]))

@@ -1,5 +1,9 @@
-"""Coupler-force report: ``coupler_forces.csv``, a ``coupler_forces`` section in ``summary.json`` and a
+"""Coupler-force report: the ``coupler_forces`` section of ``summary.json``, ``coupler_forces.csv`` and a
 self-contained ``report.html`` (plots inline as base64 PNG).
+
+:func:`build_summary` builds the whole ``summary.json`` document of a run, once; the report files are
+written from that document and the run's history (``consists.history.HistoryRecorder``, whose
+``RunMeta`` describes the train), and never write the summary.
 
 For every connection: maximum tension and compression with their time and place (distance of the
 coupling from the head of the train, and its track position at that time), maximum stroke, energy
@@ -13,13 +17,12 @@ from __future__ import annotations
 import base64
 import html
 import io
-import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from drawbar.logs._common import json_safe
+from drawbar.logs._common import fig_section as _fig_section, gear_stroke, html_table as _table, json_safe, run_meta
 from drawbar.logs.files import write_atomic
 
 N_WORST = 4
@@ -69,17 +72,29 @@ def _crash_stack(front, rear) -> bool:
 
 
 # --- the table ------------------------------------------------------------------------------------
-def coupler_table(result, system, info, sc, history=None) -> pd.DataFrame:
+COLUMNS = ["connection", "index", "front_vehicle", "rear_vehicle", "distance_from_head_m", "max_tension_N",
+           "t_max_tension_s", "track_position_max_tension_m", "max_compression_N", "t_max_compression_s",
+           "track_position_max_compression_m", "max_stroke_m", "units_in_series", "max_stroke_per_gear_m",
+           "stored_J", "dissipated_J", "max_cycle_energy_per_gear_J", "util_gear_force", "util_gear_travel",
+           "util_gear_capacity", "util_coupler_tension", "util_coupler_compression", "rated_gear_force_N",
+           "rated_gear_travel_m", "rated_gear_capacity_J", "rated_coupler_tension_N", "rated_coupler_compression_N"]
+_TEXT_COLUMNS = ("connection", "front_vehicle", "rear_vehicle")
+_INT_COLUMNS = ("index", "units_in_series")
+
+
+def coupler_table(result, system, info, sc, history) -> pd.DataFrame:
     """One row per connection, front to rear (units in the column names)."""
-    names = system.conns.names
+    meta = run_meta(history)
+    names = list(meta.connection_names)
+    units = np.asarray(meta.connection_units, float)
     head = float(sc.forces.track.head_position_m)
-    t_h = history.array("t") if history is not None else np.zeros(0)
-    x_h = history.array("x") if history is not None and t_h.size else None
+    t_h = history.array("t")
+    x_h = history.array("x") if t_h.size else None
     rows = []
-    cyc = getattr(history, "cycle_energy_max_J", None) if history is not None else None
+    cyc = getattr(history, "cycle_energy_max_J", None)
     for j, name in enumerate(names):
         st = result.stats[j]
-        a, b = int(system.front[j]), int(system.rear[j])
+        a, b = (int(k) for k in meta.connection_bodies[j])
         bf, br = info.bodies[a], info.bodies[b]
         pos0 = float(system.x0[a] - info.lengths_m[a])  # rear end of the front vehicle at t = 0
 
@@ -88,7 +103,7 @@ def coupler_table(result, system, info, sc, history=None) -> pd.DataFrame:
                 return float("nan")
             return head + float(np.interp(t, t_h, x_h[:, a])) - float(info.lengths_m[a])
 
-        n_units = float(system.conns.scale[j])
+        n_units = float(units[j])
         rated = _rated_for_connection(bf.type, br.type, sc)
         row = {
             "connection": name,
@@ -126,15 +141,22 @@ def coupler_table(result, system, info, sc, history=None) -> pd.DataFrame:
             row[f"rated_{k}"] = rated.get(k, float("nan"))
         rows.append(row)
     if not rows:  # a single vehicle: no connection, the same columns with no rows
-        cols = ["connection", "index", "front_vehicle", "rear_vehicle", "distance_from_head_m", "max_tension_N",
-                "t_max_tension_s", "track_position_max_tension_m", "max_compression_N", "t_max_compression_s",
-                "track_position_max_compression_m", "max_stroke_m", "units_in_series", "max_stroke_per_gear_m",
-                "stored_J", "dissipated_J", "max_cycle_energy_per_gear_J", *_UTIL_TEXT,
-                *(f"rated_{k}" for k in ("gear_force_N", "gear_travel_m", "gear_capacity_J", "coupler_tension_N",
-                                          "coupler_compression_N"))]
-        return pd.DataFrame({c: pd.Series(dtype=object if c in ("connection", "front_vehicle", "rear_vehicle")
-                                          else float) for c in cols})
-    return pd.DataFrame(rows)
+        return _empty_table()
+    return pd.DataFrame(rows, columns=COLUMNS)
+
+
+def _empty_table() -> pd.DataFrame:
+    return pd.DataFrame({c: pd.Series(dtype=object if c in _TEXT_COLUMNS else float) for c in COLUMNS})
+
+
+def table_of(summary_doc: dict) -> pd.DataFrame:
+    """The coupler table as ``summary.json`` holds it (section ``coupler_forces``), missing values NaN."""
+    rows = summary_doc["coupler_forces"]["connections"]
+    if not rows:
+        return _empty_table()
+    df = pd.DataFrame(rows, columns=COLUMNS)
+    num = [c for c in COLUMNS if c not in _TEXT_COLUMNS and c not in _INT_COLUMNS]
+    return df.astype({c: float for c in num})
 
 
 _UTIL_TEXT = {
@@ -181,13 +203,6 @@ def _png(fig) -> str:
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
-def gear_stroke(d, off_c: float, off_t: float):
-    """The stroke the gear itself takes (compression +): the connection's stroke less its free slack
-    or initial gap, zero inside it; so a loop at an impact interface does not start at the gap."""
-    d = np.asarray(d, float)
-    return np.where(d > off_c, d - off_c, np.where(d < -off_t, d + off_t, 0.0))
-
-
 def _plt():
     import matplotlib
 
@@ -197,7 +212,7 @@ def _plt():
     return plt
 
 
-def _plots(df: pd.DataFrame, history, worst: list[int], system=None) -> list[tuple[str, str, str, str]]:
+def _plots(df: pd.DataFrame, history, worst: list[int]) -> list[tuple[str, str, str, str]]:
     """(section id, title, reading guide, base64 PNG) of the coupler-force plots."""
     plt = _plt()
     out = []
@@ -241,9 +256,8 @@ def _plots(df: pd.DataFrame, history, worst: list[int], system=None) -> list[tup
     fig, axes = plt.subplots(1, len(worst), figsize=(min(2.4 * len(worst), 10), 2.8), squeeze=False)
     for ax, j in zip(axes[0], worst):
         _, dd, ff = history.loop(j)
-        if system is not None:
-            spec = system.conns.specs[j]
-            dd = gear_stroke(dd, spec.slack_compression_m, spec.slack_tension_m)
+        off_c, off_t = run_meta(history).connection_slack_m[j]
+        dd = gear_stroke(dd, off_c, off_t)
         ax.plot(dd * 1e3, ff / 1e3, lw=0.8)
         ax.set_title(df["connection"][j], fontsize=7)
         ax.set_xlabel("gear stroke (mm)", fontsize=8)
@@ -277,15 +291,44 @@ def _accel(history):
     return t, np.gradient(v, t, axis=0)
 
 
-def _motion(history, system, sc):
-    """(section html parts) of speed, deceleration and car accelerations against time."""
+def _brake_level(history) -> str:
+    """The air-brake level of the head, middle and last braked vehicle against time (html section)."""
+    t, lv = history.array("t"), history.array("brake")
+    braked = np.flatnonzero(np.isfinite(lv).any(axis=0)) if lv.ndim == 2 and lv.shape[0] == t.size else np.zeros(0, int)
+    title = "Brake level against time"
+    if braked.size == 0:
+        return (f"<section id='brake-level'><h2>{html.escape(title)}</h2>"
+                "<p>No air brakes in this run (no <code>[[forces.brake_pipes]]</code> with braked vehicles).</p></section>")
+    names = list(run_meta(history).body_names)
+    picks = list(dict.fromkeys([int(braked[0]), int(braked[braked.size // 2]), int(braked[-1])]))
+    plt = _plt()
+    roles = {3: ("head", "middle", "last"), 2: ("head", "last"), 1: ("the only braked vehicle",)}[len(picks)]
+    fig, ax = plt.subplots(figsize=(9, 3.2))
+    for i, role in zip(picks, roles):
+        ax.plot(t, 100 * lv[:, i], lw=1.2, label=f"{names[i]} ({role})")
+    ax.set_ylim(-3, 103)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("brake level (% of full application)")
+    ax.set_title("Air-brake level of the " + " and ".join(", ".join(roles).rsplit(", ", 1))
+                 + (" braked vehicle" if len(picks) > 1 else ""))
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return _fig_section("brake-level", title,
+                        "Each vehicle's brake starts to apply when the brake-pipe signal reaches it and builds up "
+                        "over its build-up time: the shift between the curves is the propagation delay along the train.",
+                        _png(fig))
+
+
+def _motion(history, sc):
+    """(section html parts) of speed, deceleration, brake level and car accelerations against time."""
     if history is None or history.array("t").size < 3:
         return []
+    meta = run_meta(history)
     plt = _plt()
     t, a = _accel(history)
     v = history.array("v")
     x = history.array("x")
-    mass = np.asarray(system.mass, float)
+    mass = np.asarray(meta.body_masses_kg, float)
     finite = np.isfinite(mass)
     w = np.where(finite, mass, 0.0)
     vm = (v[:, finite] * w[finite]).sum(axis=1) / max(w[finite].sum(), 1e-30)
@@ -314,9 +357,10 @@ def _motion(history, system, sc):
         else:
             parts.append(f"<p id='stopping'>The train has not stopped by the end of the run "
                          f"({abs(float(vm[-1])) * 3.6:.1f} km/h left of {abs(v0) * 3.6:.1f} km/h).</p>")
+    parts.append(_brake_level(history))
     if a is not None:
         g = a[:, finite] / 9.80665
-        names = [n for n, f in zip(system.body_names, finite) if f]
+        names = [n for n, f in zip(meta.body_names, finite) if f]
         peak = np.abs(g).max(axis=0)
         order = np.argsort(-peak)[:6]
         fig, ax = plt.subplots(figsize=(9, 3.4))
@@ -338,32 +382,7 @@ def _motion(history, system, sc):
     return parts
 
 
-def _fig_section(sid: str, title: str, guide: str, b64: str) -> str:
-    esc = html.escape
-    return (f"<section id='{sid}'><h2>{esc(title)}</h2><img alt='{esc(title)}' src='data:image/png;base64,{b64}'>"
-            f"<p class='guide'>{esc(guide)}</p></section>")
-
-
 # --- html ---------------------------------------------------------------------------------------
-def _table(rows: list[dict], cols: list[tuple[str, str, str | None]], cls: str = "t") -> str:
-    """An HTML table of ``rows`` with readable headers and a fixed format per column ('–' for none)."""
-    esc = html.escape
-    head = "".join(f"<th>{esc(h)}</th>" for h, _, _ in cols)
-    body = []
-    for r in rows:
-        cells = []
-        for _, key, fmt in cols:
-            v = r.get(key)
-            if v is None or (isinstance(v, float) and not np.isfinite(v)):
-                cells.append("<td>–</td>")
-            elif fmt is None:
-                cells.append(f"<td class='l'>{esc(str(v))}</td>")
-            else:
-                cells.append(f"<td>{esc(fmt.format(v))}</td>")
-        body.append("<tr>" + "".join(cells) + "</tr>")
-    return f"<div class='scroll'><table class='{cls}'><tr>{head}</tr>{''.join(body)}</table></div>"
-
-
 _CONN_COLS = [
     ("coupling", "connection", None), ("from head (m)", "distance_from_head_m", "{:.1f}"),
     ("max tension (kN)", "max_tension_kN", "{:.1f}"), ("at t (s)", "t_max_tension_s", "{:.3f}"),
@@ -386,7 +405,7 @@ def _fmt_table(df: pd.DataFrame) -> str:
     return _table(rows, cols)
 
 
-def _inputs(sc, summary_doc, system) -> str:
+def _inputs(sc, summary_doc) -> str:
     """The input echo: consist make-up, initial speeds, forces, solver settings and versions."""
     esc = html.escape
     vrows = []
@@ -434,10 +453,15 @@ def _inputs(sc, summary_doc, system) -> str:
         + esc(", ".join(f"{k} {v}" for k, v in vers.items())) + ".</p></section>")
 
 
-def _html(sc, summary_doc, df, warns, plots, events, system=None, history=None) -> str:
+def _num(v) -> float:
+    return float("nan") if v is None else float(v)
+
+
+def _html(sc, summary_doc, df, warns, plots, history=None, extra: str = "") -> str:
     esc = html.escape
     e = summary_doc.get("energy", {})
-    kinds = pd.Series([ev.kind for ev in events], dtype=object).value_counts() if events else pd.Series(dtype=int)
+    events = summary_doc.get("events", [])
+    kinds = pd.Series([ev["kind"] for ev in events], dtype=object).value_counts() if events else pd.Series(dtype=int)
     parts = [
         "<!doctype html><html><head><meta charset='utf-8'>",
         "<meta name='viewport' content='width=device-width, initial-scale=1'>",
@@ -466,7 +490,7 @@ def _html(sc, summary_doc, df, warns, plots, events, system=None, history=None) 
                      f"{e.get('external_work_J', 0) / 1e3:.1f} kJ, dissipated in the connections "
                      f"{e.get('dissipated_J', 0) / 1e3:.1f} kJ, balance error {e.get('balance_error_J', 0):.2f} J.</p>")
     parts.append("</section>")
-    parts.append(_inputs(sc, summary_doc, system))
+    parts.append(_inputs(sc, summary_doc))
     parts.append("<section id='warnings'><h2>Warnings</h2><p class='guide'>Each rated limit against the part it belongs to "
                  "(a gear's travel against the gear's stroke, not a crash element's crush).</p>")
     parts.append("<ul>" + "".join(f"<li class='warn'>{esc(w)}</li>" for w in warns) + "</ul>" if warns
@@ -474,23 +498,23 @@ def _html(sc, summary_doc, df, warns, plots, events, system=None, history=None) 
     parts.append("</section>")
     for sid, title, guide, b64 in plots:
         parts.append(_fig_section(sid, title, guide, b64))
-    if system is not None:
-        parts.append("<section id='motion'>" + "".join(_motion(history, system, sc)) + "</section>")
+    if history is not None:
+        parts.append("<section id='motion'>" + "".join(_motion(history, sc)) + "</section>")
     parts.append("<section id='connections'><h2>Connections</h2><p class='guide'>One row per coupling, head first; "
                  "'use' is the value over its rated limit (above 1.00: exceeded).</p>" + _fmt_table(df) + "</section>")
     parts.append("<section id='events'><h2>Events</h2><p class='guide'>Every discontinuity the integrator located "
                  "(slack closing and opening, friction lock, bottoming, crush stages).</p>")
     if len(kinds):
         parts.append("<p>" + ", ".join(f"{esc(str(k))}: {int(v)}" for k, v in kinds.items()) + "</p>")
-        rows = [{"t": x.t, "element": x.element, "kind": x.kind, "f": x.values.get("force_N", float("nan")) / 1e3,
-                 "d": x.values.get("stroke_m", float("nan")) * 1e3} for x in events[:MAX_EVENT_ROWS]]
+        rows = [{"t": x["t_s"], "element": x["element"], "kind": x["kind"], "f": _num(x.get("force_N")) / 1e3,
+                 "d": _num(x.get("stroke_m")) * 1e3} for x in events[:MAX_EVENT_ROWS]]
         if len(events) > MAX_EVENT_ROWS:
             parts.append(f"<p>First {MAX_EVENT_ROWS} of {len(events)} events (all of them are in summary.json).</p>")
         parts.append(_table(rows, [("t (s)", "t", "{:.4f}"), ("element", "element", None), ("event", "kind", None),
                                    ("force (kN)", "f", "{:.1f}"), ("stroke (mm)", "d", "{:.2f}")]))
     else:
         parts.append("<p>No events.</p>")
-    parts.append("</section></body></html>")
+    parts.append("</section>" + extra + "</body></html>")
     return "\n".join(parts)
 
 
@@ -498,26 +522,50 @@ def system_names(df):
     return list(df["connection"]) if len(df) else []
 
 
-def write_reports(out_dir, result, system, info, sc, summary_doc: dict, history=None) -> dict:
-    """Write ``coupler_forces.csv`` and ``report.html`` into ``out_dir`` and add the section
-    ``coupler_forces`` to ``summary.json`` there (rewritten atomically). Returns that section."""
-    out = Path(out_dir)
-    df = coupler_table(result, system, info, sc, history)
-    warns = warnings_of(df)
-    worst = _worst(df)
-    write_atomic(out / "coupler_forces.csv", df.to_csv(index=False))
-    section = {
+def coupler_section(df: pd.DataFrame) -> dict:
+    """The ``coupler_forces`` section of ``summary.json``: the table's rows, the envelope, the worst
+    couplings and the warnings."""
+    return {
         "units": "N, m, s, J; forces as magnitudes; utilisation = value / rated limit",
         "connections": df.to_dict(orient="records"),
         "envelope": envelope(df),
-        "worst": [df["connection"][j] for j in worst],
-        "warnings": warns,
+        "worst": [df["connection"][j] for j in _worst(df)],
+        "warnings": warnings_of(df),
     }
-    doc = dict(summary_doc)
-    doc["coupler_forces"] = section
-    write_atomic(out / "summary.json", json.dumps(json_safe(doc), indent=2))
-    summary_doc["coupler_forces"] = doc["coupler_forces"]
-    events = list(result.events)
-    write_atomic(out / "report.html", _html(sc, summary_doc, df, warns, _plots(df, history, worst, system), events,
-                                            system, history))
-    return section
+
+
+def build_summary(result, system, info, sc, history) -> dict:
+    """The ``summary.json`` document of a run, built once (keys in docs/outputs.md): the engine's summary
+    (``consists.run.summary``), the ``coupler_forces`` section and, for a collision, the
+    ``energy_budget`` (``crash.budget.energy_budget``). Plain JSON values, non-finite numbers as None."""
+    from drawbar.consists.run import summary
+
+    doc = summary(result, system, sc)
+    doc["coupler_forces"] = coupler_section(coupler_table(result, system, info, sc, history))
+    if sc.scenario.kind == "collision":
+        from drawbar.crash.budget import energy_budget
+
+        doc["energy_budget"] = energy_budget(result, system, info, sc, history)
+    return json_safe(doc)
+
+
+def write_coupler_csv(out_dir, summary_doc: dict) -> None:
+    """``coupler_forces.csv``: the rows of the summary's ``coupler_forces`` section (columns in
+    docs/outputs.md)."""
+    write_atomic(Path(out_dir) / "coupler_forces.csv", table_of(summary_doc).to_csv(index=False))
+
+
+def write_report_html(out_dir, sc, summary_doc: dict, history) -> None:
+    """``report.html`` of scenario ``sc`` from its summary document and the history that recorded the
+    run; a collision's energy-budget section (``logs.budget_report``) is part of it."""
+    df = table_of(summary_doc)
+    section = summary_doc["coupler_forces"]
+    names = list(df["connection"])
+    worst = [names.index(w) for w in section["worst"]]
+    extra = ""
+    if "energy_budget" in summary_doc:
+        from drawbar.logs.budget_report import budget_html
+
+        extra = budget_html(summary_doc["energy_budget"], history)
+    write_atomic(Path(out_dir) / "report.html",
+                 _html(sc, summary_doc, df, section["warnings"], _plots(df, history, worst), history, extra))

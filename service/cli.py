@@ -65,18 +65,37 @@ def _build_check(sc, path):
 
 
 class _Progress:
-    def __init__(self, enabled: bool):
-        self.enabled = enabled and sys.stderr.isatty()
+    """The progress bar on a terminal: the simulation fills the first ``SIM_SHARE`` of it, the labelled
+    writing phases after it (closing the recordings, summary.json, the reports, publishing the folder)
+    the rest, up to 100 %."""
+
+    SIM_SHARE = 0.95
+    WIDTH = 30
+
+    def __init__(self, enabled: bool, stream=None):
+        self.stream = stream or sys.stderr
+        self.enabled = enabled and self.stream.isatty()
+        self._len = 0
+
+    def _show(self, frac: float, text: str) -> None:
+        bar = "#" * int(self.WIDTH * frac)
+        line = f"\r  [{bar:<{self.WIDTH}}] {100 * frac:5.1f} %  {text}"
+        pad = max(self._len - len(line), 0)  # clear what a longer label left behind
+        self._len = len(line)
+        print(line + " " * pad, end="", file=self.stream, flush=True)
 
     def __call__(self, t, t_end):
         if self.enabled:
-            frac = min(t / t_end, 1.0)
-            bar = "#" * int(30 * frac)
-            print(f"\r  [{bar:<30}] {100 * frac:5.1f} %  t = {t:8.3f} s", end="", file=sys.stderr, flush=True)
+            self._show(self.SIM_SHARE * min(t / t_end, 1.0), f"t = {t:8.3f} s")
+
+    def phase(self, label: str, done: float) -> None:
+        """A writing phase after the simulation; ``done`` is the fraction of those phases behind it."""
+        if self.enabled:
+            self._show(self.SIM_SHARE + (1.0 - self.SIM_SHARE) * min(max(done, 0.0), 1.0), label)
 
     def done(self):
         if self.enabled:
-            print(file=sys.stderr)
+            print(file=self.stream)
 
 
 def _load_kernel(sc, quiet: bool) -> None:

@@ -71,16 +71,47 @@ def warm_up() -> None:
             pass
 
 
-def _reports(out, result, system, info, sc, doc, history=None) -> None:
-    try:
-        from drawbar.logs import report
-    except ImportError:
-        report = None
-    if report is not None:
-        report.write_reports(out, result, system, info, sc, doc, history)
-    if sc.scenario.kind == "collision":  # energy_budget.csv, summary.json 'energy_budget', report section
-        from drawbar.logs.budget_report import write_energy_budget
-        write_energy_budget(out, result, system, info, sc, doc, history)
+class _PhaseMark:
+    """A recorder placed first: when the run has ended it announces that the recordings are being
+    closed (the MCAP and Rerun writers' ``finish``, which flushes and indexes the files)."""
+
+    reads_energies_on_receipt = True  # it reads nothing
+
+    def __init__(self, announce, label: str):
+        self.announce, self.label = announce, label
+
+    def start(self, meta) -> None:
+        pass
+
+    def sample(self, s) -> None:
+        pass
+
+    def event(self, e) -> None:
+        pass
+
+    def finish(self, status: str, reason: str = "") -> None:
+        self.announce(self.label)
+
+
+class _Phases:
+    """The labelled phases after the simulation, for a progress object that has a ``phase(label, done)``
+    method (the CLI's bar; ``done`` is the fraction of the writing phases already behind it). A plain
+    ``progress(t, t_end)`` callable (the service workers) is left as it is."""
+
+    def __init__(self, progress, labels: list[str]):
+        self.fn = getattr(progress, "phase", None)
+        self.labels = labels
+        self.k = 0
+
+    def __call__(self, label: str) -> None:
+        if self.fn is not None:
+            k = self.labels.index(label) if label in self.labels else self.k
+            self.k = k + 1
+            self.fn(label, k / len(self.labels))
+
+    def end(self) -> None:
+        if self.fn is not None:
+            self.fn("done", 1.0)
 
 
 def _pid_alive(pid: int) -> bool:
@@ -233,15 +264,20 @@ def run_to_dir(sc, text: str, out_dir: str | os.PathLike, progress=None, *, mcap
                rrd: bool = True, extra=()) -> dict:
     """Run validated scenario ``sc`` (source ``text``) and write its artifacts into ``out_dir``.
 
-    Writes ``summary.json``, ``run.mcap`` / ``run.rrd`` when the writers exist, and the report files of
-    ``logs.report.write_reports`` when present. ``progress(t_sim, t_end)`` is called while it runs.
-    Returns the summary document (as written). The folder is swapped in whole when the run has ended
+    Writes ``summary.json`` (built once, by ``logs.report.build_summary``), ``run.mcap`` / ``run.rrd``
+    when the writers exist, ``coupler_forces.csv``, ``report.html`` and for a collision
+    ``energy_budget.csv`` (all read from the summary). ``progress(t_sim, t_end)`` is called while it
+    runs; a progress object with a ``phase(label, done)`` method also hears each writing phase after the
+    simulation (``done``: fraction of those phases behind it, 1.0 at the end). Returns the summary
+    document (as written). The folder is swapped in whole when the run has ended
     (complete or incomplete); if it raises, the folder becomes the run's recordings alone (closed and
     marked incomplete), or stays as it was when there are none. A bad ``out_dir`` raises
     :class:`OutDirError` before anything is written. ``extra`` recorders receive
     the run too (the Python API keeps its in-memory histories through them).
     """
-    from drawbar.consists.run import simulate, summary
+    from drawbar.consists.run import simulate
+    from drawbar.logs.budget_report import write_energy_budget
+    from drawbar.logs.report import build_summary, write_coupler_csv, write_report_html
 
     out = check_out_dir(out_dir)
     clean_staging(out, only_stale=True)
@@ -250,16 +286,31 @@ def run_to_dir(sc, text: str, out_dir: str | os.PathLike, progress=None, *, mcap
         from drawbar.consists.history import HistoryRecorder
 
         recs = recorders(staging, sc, mcap, rrd)
+        rec_names = [Path(r.path).name for r in recs.recorders if hasattr(r, "path")]
+        collision = sc.scenario.kind == "collision"
+        labels = ([f"closing {', '.join(rec_names)}"] if rec_names else []) + [
+            "writing summary.json", "writing coupler_forces.csv", "writing report.html",
+            *(["writing energy_budget.csv"] if collision else []), "publishing the run folder"]
+        phase = _Phases(progress, labels)
+        if rec_names:
+            recs.recorders.insert(0, _PhaseMark(phase, labels[0]))
         history = HistoryRecorder(sc.run.output_rate_hz)  # decimated histories for the report's plots
         recs.recorders.append(history)
         recs.recorders.extend(extra)
         result, system, info = simulate(sc, text, recs, progress)
-        doc = summary(result, system, sc)
+        phase("writing summary.json")
+        doc = build_summary(result, system, info, sc, history)  # the one builder of summary.json
         write_json_atomic(staging / "summary.json", doc)
-        _reports(staging, result, system, info, sc, doc, history)
-        # a report writer may extend summary.json: return what was finally written
-        doc = json.loads((staging / "summary.json").read_text(encoding="utf-8"))
+        phase("writing coupler_forces.csv")
+        write_coupler_csv(staging, doc)
+        phase("writing report.html")
+        write_report_html(staging, sc, doc, history)
+        if collision:
+            phase("writing energy_budget.csv")
+            write_energy_budget(staging, doc)
+        phase("publishing the run folder")
         _swap_in(staging, out, doc["status"])
+        phase.end()
     except BaseException as exc:
         # an aborted run (Ctrl-C, SIGTERM, an error outside the integrator): the folder becomes this
         # run's recordings alone, which the writers have closed and marked incomplete; nothing else.

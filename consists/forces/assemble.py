@@ -125,3 +125,22 @@ def _pneumatic(sc: Scenario, bodies, m, length_m, x0, v0) -> PneumaticBrakes | N
         T = np.array([r[k][2] if k < len(r) else 1.0 for r in apps_per_body])
         ramps.append((a, d, T))
     return PneumaticBrakes(len(bodies), np.array(sel), m, v0, np.array(full), mu, np.array(l0), ramps)
+
+
+def brake_level_of(external: list[ExternalForce], n: int):
+    """The air-brake level of every body as a function of time, ``t -> (n,)`` (fraction of a full
+    application, NaN for a body without air brake), from the train's pneumatic brakes; None without.
+
+    The level is the pneumatic model's own, ``PneumaticBrakes.level`` (a function of time alone: the
+    brake-pipe ramps), read for the recorders' metadata (consists.recorder.RunMeta.brake_level)."""
+    brakes = [fe for fe in external if isinstance(fe, PneumaticBrakes)]
+    if not brakes:
+        return None
+
+    def level(t: float) -> np.ndarray:
+        out = np.full(n, np.nan)
+        for b in brakes:
+            out[b.bodies] = b.level(t)
+        return out
+
+    return level
