@@ -272,7 +272,7 @@ def bench_pb5(quick: bool) -> dict:
         rows.append({"wagons": n_w, "vehicles": system.n, "sim_s": result.t_end_s, "wall_s": wall,
                      "rtf": result.t_end_s / wall, "events": len(ev),
                      "events_per_vehicle": len(ev) / system.n,
-                     "hold_slip_events": sum(e.kind in ("brake_hold", "brake_slip") for e in ev),
+                     "hold_slip_events": sum(e.kind in ("brake_hold", "brake_slip", "brake_reversal") for e in ev),
                      "rejected": result.counters["rejected"],
                      "us_per_vehicle_sim_s": 1e6 * wall / (system.n * result.t_end_s),
                      "max_final_speed_mps": float(np.max(np.abs(v)))})

@@ -174,7 +174,8 @@ class FrictionReal(Element):
         fq = np.where(m == LOADING, fl, fq)
         fq = np.where(m == UNLOADING, fu, fq)
         fq = np.where(m == TRANSITION, z[:, 2] + self.K * (u - z[:, 1]), fq)
-        fq = np.where((m == SOLID) & ~self.blend, z[:, 3] + self.ks * beyond, fq)
+        # solid: locked at the travel, elastic on both sides of it (k_solid beyond, k_lock below)
+        fq = np.where((m == SOLID) & ~self.blend, z[:, 3] + self.ks * beyond + self.K * np.minimum(u - self.T, 0.0), fq)
         return fq, fl, fu
 
     def _rate(self, u, w, fl, fu):
@@ -197,7 +198,7 @@ class FrictionReal(Element):
         over = u - self.T
         g0 = np.select(
             [m == LOADING, m == UNLOADING, m == TRANSITION, m == SOLID],
-            [-Kw, Kw, np.minimum(fq - fl, Kw), -over],
+            [-Kw, Kw, np.minimum(fq - fl, Kw), np.where(self.blend, -over, np.minimum(fu - fq, -Kw))],
             NEVER,
         )
         g1 = np.select([m == LOADING, m == TRANSITION, m == BLEND], [over, np.minimum(fu - fq, -Kw), over], NEVER)
@@ -230,9 +231,8 @@ class FrictionReal(Element):
                 return "bottoming"
             z[i, 0] = LOADING if k == 0 else UNLOADING
             return "on_loading" if k == 0 else "on_unloading"
-        if m == SOLID:
-            z[i, 1], z[i, 2] = self.T[i], z[i, 3]
-            z[i, 0] = TRANSITION
+        if m == SOLID:  # unloaded from the travel down to F_U: friction slides again
+            z[i, 0] = UNLOADING
             return "solid_released"
         raise RuntimeError(f"friction_real: no transition for mode {m} guard {k}")
 
@@ -246,10 +246,10 @@ class FrictionReal(Element):
                    + (f0_T + 0.5 * self.ks * beyond) * beyond)
         # locked stiffness: back along the K line to F_U, then along F_U
         solid = m == SOLID
-        us = np.where(solid, self.T, np.maximum(u, 0.0))
+        us = np.where(solid, np.minimum(np.maximum(u, 0.0), self.T), np.maximum(u, 0.0))
         fq = np.select(
             [m == LOADING, m == UNLOADING, m == TRANSITION, solid],
-            [self.FL(us), self.FU(us), z[:, 2] + self.K * (us - z[:, 1]), z[:, 3]],
+            [self.FL(us), self.FU(us), z[:, 2] + self.K * (us - z[:, 1]), z[:, 3] + self.K * (us - self.T)],
             0.0,
         )
         s = self.FU.meet_line(us, fq, self.K)

@@ -120,6 +120,7 @@ class Integrator:
         self.n_steps = 0
         self.n_rejected = 0
         self._storm_t0, self._storm_i0 = 0.0, 0
+        self._deferred: list[Event] | None = None  # the events of the settle under way
         self._rate_dep = system.conns.rate_dependent()
         self._n_elements = system.m + sum(fe.n_guards for fe in system.external)
 
@@ -170,6 +171,15 @@ class Integrator:
     def _event(self, t, j, kind, aux: Aux, name=None):
         vals = {"force_N": float(aux.S[j]), "stroke_m": float(aux.d[j]), "stroke_rate_mps": float(aux.dd[j])} if j >= 0 else {}
         e = Event(t=t, element=name or self.sys.conns.names[j], kind=kind, values=vals)
+        if self._deferred is not None:  # inside a settle: logged when it ends (_flush_settle)
+            self._deferred.append(e)
+            if len(self._deferred) > self.opt.max_events:
+                raise SimulationError(f"more than {self.opt.max_events} events at t = {t:.9f} s")
+            return
+        self._log(e)
+
+    def _log(self, e: Event) -> None:
+        t = e.t
         self.events.append(e)
         self.rec.event(e)
         if len(self.events) > self.opt.max_events:
@@ -199,7 +209,33 @@ class Integrator:
                 f"{opt.storm_window_s:g} s); cycling elements: {names}; event kinds: "
                 + ", ".join(f"{k} ({c})" for k, c in kinds))
 
+    def _flush_settle(self) -> None:
+        """Log the events of one settle. A braked vehicle that was held and then slipped at the same
+        instant never stood still: its speed went through zero and the brake force turned, one
+        ``brake_reversal`` instead of a ``brake_hold`` and a ``brake_slip``."""
+        pending, self._deferred = self._deferred, None
+        holds: dict[str, int] = {}
+        out: list[Event | None] = []
+        for e in pending:
+            if e.kind == "brake_hold":
+                holds[e.element] = len(out)
+            elif e.kind == "brake_slip" and e.element in holds:
+                k = holds.pop(e.element)
+                out[k] = Event(t=e.t, element=e.element, kind="brake_reversal", values=e.values)
+                continue
+            out.append(e)
+        for e in out:
+            if e is not None:
+                self._log(e)
+
     def _settle(self, t, y, fired_first=(), aux=None):
+        self._deferred = []
+        try:
+            return self._settle_modes(t, y, fired_first, aux)
+        finally:
+            self._flush_settle()
+
+    def _settle_modes(self, t, y, fired_first=(), aux=None):
         """Apply resets for the given guards, then cascade until every guard is <= 0. ``aux``: an
         evaluation at exactly ``(t, y)`` already made (by the event location), reused.
 

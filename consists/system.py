@@ -1,6 +1,6 @@
 """The assembled train: bodies, incidence matrix, connections and external forces.
 
-Equation of motion (longitudinal.md, Lu 2011 ch. 6): ``M x'' = F_ext(t, x, x') - T^T S``, with the
+Equation of motion (docs/physics.md §1, Lu 2011 ch. 6): ``M x'' = F_ext(t, x, x') - T^T S``, with the
 incidence matrix ``T`` (row j: ``-1`` at the front body, ``+1`` at the rear body) so that connection
 strokes are ``d = T (x - x0)``, compression positive. Rigid (locked) connections are constraints
 ``T_R x'' = 0`` whose forces ``lam`` solve ``(T_R M^-1 T_R^T) lam = T_R M^-1 (F_ext - T_C^T S_C)``.

@@ -1,5 +1,5 @@
 """Pneumatic (air) brakes: a command at the head end propagates along the brake pipe, each vehicle's
-brake force then builds up linearly over its own build-up time (longitudinal.md; propagation
+brake force then builds up linearly over its own build-up time (docs/physics.md §4.5; propagation
 ~152 m/s service, ~274 m/s emergency, docs/data-sources.md §2.4). ECP brakes: every vehicle at once.
 
 Level of vehicle ``i``: ``l_i(t) = l_0 + sum_k D_k clip((t - t_ik) / T_ik, 0, 1)`` with the signal

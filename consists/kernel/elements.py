@@ -65,7 +65,7 @@ def friction_real(i, u, w, z, pf, ik, tx, ty, g, go, active):
     elif m == TRANSITION:
         fq = z[i, 2] + K * (u - z[i, 1])
     elif m == SOLID and not blend:
-        fq = z[i, 3] + ks * beyond
+        fq = z[i, 3] + ks * beyond + K * min(u - T, 0.0)
     elif blend:
         fq = fu + (fl - fu) * smoothstep((w + vu) / (vl + vu)) + ks * beyond
     else:
@@ -83,7 +83,7 @@ def friction_real(i, u, w, z, pf, ik, tx, ty, g, go, active):
         elif m == TRANSITION:
             g0, g1, g2 = min(fq - fl, Kw), min(fu - fq, -Kw), over
         elif m == SOLID:
-            g0 = -over
+            g0 = -over if blend else min(fu - fq, -Kw)
         elif m == BLEND:
             g1 = over
     g[go], g[go + 1], g[go + 2] = g0, g1, g2

@@ -1,6 +1,6 @@
 """A train that comes to rest settles once (issue 12): no hold/slip or lock/unlock chatter at
 standstill, brakes that hold on a gentle grade, a train that creeps down a steep one as the closed form
-says (verification.md V8 with the rotating-mass factor), and an event storm that ends the run
+says (docs/verification.md V8 with the rotating-mass factor), and an event storm that ends the run
 incomplete, naming the elements, instead of spinning."""
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from drawbar.consists.scenario import validate
 from drawbar.consists.system import ExternalForce
 
 G = 9.80665
-STATIC_KINDS = {"brake_hold", "brake_slip", "lock", "unlock_loading", "unlock_unloading"}
+STATIC_KINDS = {"brake_hold", "brake_slip", "brake_reversal", "lock", "unlock_loading", "unlock_unloading"}
 
 
 def freight(n_wagons=30, speed_kmh=30.0, t_end=40.0, grade_permille=None, kernel="auto", level0=None):
@@ -113,7 +113,8 @@ def test_train_creeps_down_a_steep_grade_as_the_closed_form_says(kernel):
     v = np.array(s["final_speeds_mps"])
     # rising grade positive: -100 per mille falls in the travel direction, the train runs forwards
     np.testing.assert_allclose(v, a * 3.0, rtol=1e-6)
-    assert {e.kind for e in result.events} >= {"brake_slip"}
+    # the wagons start at rest and slip at once: no hold logged before the slip
+    assert {e.kind for e in result.events} & {"brake_slip", "brake_reversal"}
     assert max(abs(c["max_compression_N"]) + abs(c["max_tension_N"]) for c in s["connections"]) < 1.0
 
 
