@@ -110,7 +110,9 @@ def element_params(value: Any, where: str = "element") -> ElementParams:
 
 @cache
 def catalog() -> dict[str, Unit]:
-    """The named units of both catalogs, their parameters validated (a bad entry fails here, at once)."""
+    """The named units of both catalogs, their parameters validated (a bad entry fails here, at once).
+    Entries give tables, never catalog names: a name inside an entry would be looked up while the
+    catalog is being built."""
     out: dict[str, Unit] = {}
     for mod_name in CATALOG_MODULES:
         for e in importlib.import_module(mod_name).ENTRIES:
