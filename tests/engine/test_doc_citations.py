@@ -22,7 +22,7 @@ NOTES = re.compile(r"(?<![\w/-])(?:draft-gears|longitudinal)\.md|shared/domain/|
 
 # Files the lead is rewriting (common rules: not edited by others); their note citations are listed in
 # the issue-20 report for the lead to repoint. Nothing else is exempt.
-PENDING = {"consists/system.py", "consists/forces/pneumatic.py", "tests/engine/test_settle.py"}
+PENDING: set[str] = set()  # files whose citations are still to be repointed
 
 
 def _sources():
