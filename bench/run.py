@@ -1,4 +1,5 @@
-"""Benchmarks PB1..PB4 (issue 8) and PB5 (issue 12, scaling with train length): each prints wall time, simulated time, real-time factor, peak memory,
+"""Benchmarks PB1..PB4 (issue 8), PB5 (issue 12, scaling with train length) and ANCHOR (issue 13, against a
+fixed-step loop): each prints wall time, simulated time, real-time factor, peak memory,
 the ratio against a baseline run in the same process, and the accuracy figure (change of the peak
 coupler force against the same run at a 10x tighter tolerance).
 
@@ -284,7 +285,16 @@ def bench_pb5(quick: bool) -> dict:
             "peak_rss_mb": _rss_mb()}
 
 
-BENCHES = {"PB1": bench_pb1, "PB2": bench_pb2, "PB3": bench_pb3, "PB4": bench_pb4, "PB5": bench_pb5}
+def bench_anchor(quick: bool) -> dict:
+    """Drawbar against the fixed-step anchor (bench/anchor.py): the PB1 chain with theoretical friction
+    gears, semi-implicit Euler at dt 1e-4 s in numba; the goal is a cost ratio below 1 (issue 13)."""
+    from bench.anchor import bench_anchor as run_pair
+
+    return run_pair(10, 5.0) if quick else run_pair(150, 45.0)
+
+
+BENCHES = {"PB1": bench_pb1, "PB2": bench_pb2, "PB3": bench_pb3, "PB4": bench_pb4, "PB5": bench_pb5,
+           "ANCHOR": bench_anchor}
 
 
 def _fmt(r: dict) -> str:
@@ -303,7 +313,7 @@ def _fmt(r: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="tiny sizes (CI smoke)")
-    ap.add_argument("--only", default="PB1,PB2,PB3,PB4,PB5")
+    ap.add_argument("--only", default="PB1,PB2,PB3,PB4,PB5,ANCHOR")
     ap.add_argument("--json", help="write the figures to this file")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)

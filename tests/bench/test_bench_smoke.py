@@ -19,11 +19,11 @@ def test_benchmarks_run_quick(tmp_path):
                        capture_output=True, text=True, timeout=1200)
     assert p.returncode == 0, p.stdout + p.stderr
     rows = json.loads(out.read_text())
-    assert [r["name"][:3] for r in rows] == ["PB1", "PB2", "PB3", "PB4", "PB5"]
+    assert [r["name"][:3] for r in rows] == ["PB1", "PB2", "PB3", "PB4", "PB5", "anc"]
     assert not [r for r in rows if "error" in r]
     for r in rows[:4]:
         assert r["wall_s"] > 0 and r["baseline_wall_s"] > 0
-    pb1, pb2, pb3, pb4, pb5 = rows
+    pb1, pb2, pb3, pb4, pb5, anchor = rows
     doc1, doc2 = pb1_doc(True), pb2_doc(True)
     # PB1: the whole interval simulated, on the compiled path, with events; emergency braking without
     # traction: every car slower than it started, none stopped yet after 3 s from 60 km/h
@@ -46,3 +46,6 @@ def test_benchmarks_run_quick(tmp_path):
     for r in pb5["rows"]:
         assert r["wall_s"] > 0 and r["events"] > 0 and r["sim_s"] > 0
         assert r["vehicles"] == r["wagons"] + 2 and 0 <= r["max_final_speed_mps"] < v0
+    # ANCHOR: both sides ran the same chain to the same end and agree on where the head stopped
+    assert anchor["drawbar_vs_anchor_cost_ratio"] > 0
+    assert abs(anchor["head_distance_diff_pct"]) < 1.0
