@@ -20,7 +20,7 @@ T_CAP_S = 2.0
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--no-first-run"]
 COMMON = ["summary", "inputs", "warnings", "envelope", "force-time", "loops", "force-map", "motion", "speed",
-          "accelerations", "connections", "events"]
+          "accelerations", "brake-level", "connections", "events"]
 BY_KIND = {"collision": ["energy-budget", "ke-partition", "decel-pulse", "crush"], "braking": ["stopping"]}
 
 
