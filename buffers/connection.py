@@ -259,7 +259,7 @@ class ConnectionSet:
         off = np.where(self.side > 0, self.off_c, -self.off_t)
         return np.where(self.side != OPEN, np.maximum(self.side * (d - off), 0.0), 0.0)
 
-    def modes(self) -> np.ndarray:
+    def mode_codes(self) -> np.ndarray:
         """Per connection: 0 when the slack is open, else side * (1 + element mode code)."""
         if self._modes_version == self.version:
             return self._modes.copy()  # modes change only at events

@@ -106,7 +106,7 @@ class Integrator:
         self.progress = progress
         self._lazy = bool(getattr(self.rec, "reads_energies_on_receipt", False))
         n = system.n
-        self.sc = np.concatenate(
+        self.err_scale = np.concatenate(
             [np.full(n, self.opt.rtol * self.opt.stroke_scale_m), np.full(n, self.opt.rtol * self.opt.speed_scale_mps)]
         )
         self.events: list[Event] = []
@@ -161,7 +161,7 @@ class Integrator:
             return stored, work - stored
 
         fields = dict(t=aux.t, x=x.copy(), v=v.copy(), a=aux.a.copy(), force=S.copy(), stroke=d, stroke_rate=dd,
-                      mode=s.conns.modes(), kinetic_J=s.kinetic(v), external_work_J=float(np.sum(Wext)), work_J=work)
+                      mode=s.conns.mode_codes(), kinetic_J=s.kinetic(v), external_work_J=float(np.sum(Wext)), work_J=work)
         if self._lazy:
             self.rec.sample(LazySample(energy, **fields))
         else:
@@ -508,7 +508,7 @@ class Integrator:
     def _step(self, t, y, dy, h):
         if self.sys.kernel is not None:
             self.n_eval += 6
-            return self.sys.kernel.step(t, y, dy, h, self.sc, self.opt.rtol)
+            return self.sys.kernel.step(t, y, dy, h, self.err_scale, self.opt.rtol)
         K = np.empty((7, y.size))
         K[0] = dy
         for i in range(1, 6):
@@ -518,7 +518,7 @@ class Integrator:
         K[6], aux1 = self._eval(t + h, y1)
         e = h * (_E @ K)
         n2 = 2 * self.sys.n
-        err = float(np.max(np.abs(e[:n2]) / (self.sc + self.opt.rtol * np.abs(np.concatenate([np.zeros(self.sys.n), y[self.sys.n : n2]])))))
+        err = float(np.max(np.abs(e[:n2]) / (self.err_scale + self.opt.rtol * np.abs(np.concatenate([np.zeros(self.sys.n), y[self.sys.n : n2]])))))
         return y1, K, err, aux1
 
     def _result(self, t, y, ke0, wall0, status, reason) -> RunResult:

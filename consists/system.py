@@ -123,8 +123,8 @@ class TrainSystem:
         self.external = list(external)
         self.k_ext = len(self.external)
         self.ny = 2 * self.n + self.m + self.k_ext
-        self._lu_key = None
-        self._lu = None
+        self._rigid_cache_key = None
+        self._rigid_cache = None
         self.frozen: dict[int, float] = {}  # locked connections closing a cycle through the ground: force, N
         self.freeze_ref: np.ndarray | None = None  # forces a connection is frozen at when its cycle closes
         self.n_ext_guards = sum(fe.n_guards for fe in self.external)
@@ -162,7 +162,7 @@ class TrainSystem:
         (consists/constraints.py). A connection that closes such a cycle is frozen at its force in
         ``freeze_ref`` (the forces just before the mode change); one frozen before keeps its force."""
         key = rigid.tobytes() + stuck.tobytes()
-        if key != self._lu_key:
+        if key != self._rigid_cache_key:
             conns = np.flatnonzero(rigid)
             if conns.size and (stuck.any() or self.fixed.any()):
                 conns, cycle = spanning_links(self.n, self.fixed, conns, np.flatnonzero(stuck),
@@ -172,15 +172,15 @@ class TrainSystem:
             else:
                 self.frozen = {}
             kind, idx = chain_rows(self.front, self.rear, conns, np.flatnonzero(stuck))
-            self._lu = RigidSolve(kind, idx, self.front, self.rear, self.minv, self.n)
-            self._lu_key = key
-        return self._lu
+            self._rigid_cache = RigidSolve(kind, idx, self.front, self.rear, self.minv, self.n)
+            self._rigid_cache_key = key
+        return self._rigid_cache
 
     def refreeze(self, S: np.ndarray) -> None:
         """After a mode selection: frozen connections take the forces it chose (``S``)."""
         self.freeze_ref = S
         self.frozen = {}
-        self._lu_key = None
+        self._rigid_cache_key = None
 
     def evaluate(self, t: float, y: np.ndarray) -> tuple[np.ndarray, Aux]:
         if self.kernel is not None:
@@ -360,7 +360,7 @@ class TrainSystem:
         c = self.conns.linear_damping()
         return self.T.T @ (c[:, None] * self.T)
 
-    def modes(self):
+    def natural_modes(self):
         """Natural frequencies (Hz, ascending) and mass-normalised mode shapes of the free bodies."""
         free = ~self.fixed
         K = self.stiffness_matrix()[np.ix_(free, free)]

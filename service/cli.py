@@ -8,6 +8,8 @@ import signal
 import sys
 from pathlib import Path
 
+from drawbar.service.cli_input import build_check_or_exit, load_or_exit
+
 # One core per run: the engine's matrices are small, and OpenBLAS's spinning worker threads would only
 # compete with the run (and with the Rerun writer's thread) for the core. Set before numpy loads;
 # inherited by the service's worker processes and Dask workers.
@@ -37,31 +39,6 @@ def _install_signal_handlers() -> dict:
     if before[signal.SIGINT] is not signal.SIG_IGN:
         signal.signal(signal.SIGINT, _on_signal)
     return before
-
-
-def _load(path: str):
-    from drawbar.consists.scenario import ScenarioError, load_file
-
-    try:
-        return load_file(path)
-    except ScenarioError as exc:
-        print(f"drawbar: invalid scenario {path}:", file=sys.stderr)
-        for p, m in exc.problems:
-            print(f"  {p}: {m}" if p else f"  {m}", file=sys.stderr)
-        raise SystemExit(2)
-
-
-def _build_check(sc, path):
-    from drawbar.consists.builder import check
-    from drawbar.consists.scenario import ScenarioError
-
-    try:
-        return check(sc)
-    except ScenarioError as exc:
-        print(f"drawbar: invalid scenario {path}:", file=sys.stderr)
-        for p, m in exc.problems:
-            print(f"  {p}: {m}", file=sys.stderr)
-        raise SystemExit(2)
 
 
 class _Progress:
@@ -101,9 +78,10 @@ class _Progress:
 def _load_kernel(sc, quiet: bool) -> None:
     """Load the compiled kernel before the run (the run's wall time then excludes it), saying so when it
     had to be compiled (the first run after an install or an update)."""
-    if sc.solver.kernel == "reference":
-        return
-    from drawbar.consists.kernel import warm_up
+    from drawbar.consists.kernel import compiled_available, warm_up
+
+    if sc.solver.kernel == "reference" or (sc.solver.kernel == "auto" and not compiled_available()):
+        return  # the reference path needs no kernel ('compiled' without numba fails in the run, clearly)
 
     took = warm_up()
     if took > 2.0 and not quiet:
@@ -120,8 +98,8 @@ def cmd_run(args) -> int:
     from drawbar.consists.scenario import ScenarioError
     from drawbar.service.runner import OutDirError, check_out_dir, run_to_dir
 
-    sc, text = _load(args.scenario)
-    _build_check(sc, args.scenario)
+    sc, text = load_or_exit(args.scenario)
+    build_check_or_exit(sc, args.scenario)
     try:
         out = check_out_dir(args.out)  # before the run (and before compiling the kernel)
     except OutDirError as exc:
@@ -148,8 +126,8 @@ def cmd_run(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    sc, _ = _load(args.scenario)
-    system, info = _build_check(sc, args.scenario)
+    sc, _ = load_or_exit(args.scenario)
+    system, info = build_check_or_exit(sc, args.scenario)
     from drawbar.consists.forces.sanity import sanity_warnings
     from drawbar.consists.scenario import range_warnings
 
@@ -225,10 +203,11 @@ def cmd_serve(args) -> int:
         return 2
     import uvicorn
 
-    from drawbar.consists.kernel import warm_up
+    from drawbar.consists.kernel import compiled_available, warm_up
     from drawbar.service.api import create_app
 
-    warm_up()  # compile once here (first start after an install), so that workers find it in the cache
+    if compiled_available():  # without numba the runs take the reference path
+        warm_up()  # compile once here (first start after an install), so that workers find it in the cache
 
     print(f"drawbar: serving on http://{settings.host}:{settings.port}/v1 (store {settings.data_dir}, "
           f"{'token required' if settings.tokens else 'no token: loopback only'})", file=sys.stderr)

@@ -31,10 +31,10 @@ def cmd_compare(args) -> int:
 
 def cmd_modes(args) -> int:
     from drawbar.consists.modal import scenario_modes
-    from drawbar.service.cli import _build_check, _load
+    from drawbar.service.cli_input import build_check_or_exit, load_or_exit
 
-    sc, _ = _load(args.scenario)
-    _build_check(sc, args.scenario)
+    sc, _ = load_or_exit(args.scenario)
+    build_check_or_exit(sc, args.scenario)
     try:
         r = scenario_modes(sc, args.stiffness, args.side, args.stroke_m)
     except (ValueError, NotImplementedError) as exc:

@@ -99,6 +99,15 @@ def attach(system: TrainSystem, mode: str = "auto") -> str:
     return "compiled"
 
 
+def compiled_available() -> bool:
+    """Whether numba and the compiled functions load here (without them runs take the reference path)."""
+    try:
+        _import_compiled()
+    except ImportError:
+        return False
+    return True
+
+
 def warm_up() -> float:
     """Load (or, on a machine without numba's cache yet, compile) the compiled functions by running a
     tiny two-car impact on the compiled path; returns the seconds it took. Every train lowers to the

@@ -33,7 +33,7 @@ from .elements import NEVER, SPRING, spring, table
 
 EMPTY, COUPLER_STACK, CRUMPLE_ZONE, ANTICLIMBER, PARALLEL, SIDE_BUFFERS, SCREW_COUPLING, RUBBER = 0, 10, 11, 12, 13, 14, 15, 16
 HYDRAULIC = 17
-BIG = 1e6  # crash._parts.BIG
+BIG = 1e6  # buffers.composite.BIG
 CS_ELASTIC, CS_CRUSHING, CS_EXHAUSTED, CS_SHEARED = 0, 1, 2, 3
 CS_EPS = 1e-10  # crash.coupler_stack._EPS
 CS_CAP = 1e12  # crash.coupler_stack._CAP

@@ -119,21 +119,13 @@ def test_cycle_finder_finds_a_cycle():
     assert _cycles({"a": {"b"}, "b": set()}) == []
 
 
-#: cycles outside the engine that are still open (deferred imports inside functions), issue 20: none may
-#: be added, and an entry goes when its cycle is broken
-KNOWN_CYCLES = [
-    ["drawbar.service.cli", "drawbar.service.study_cli"],  # study_cli reuses cli._load / cli._build_check
-]
-
-
 def test_no_import_cycles_in_the_engine():
     engine = [c for c in _cycles(_graph()) if any(m.split(".")[1:2] and m.split(".")[1] in ENGINE for m in c)]
     assert engine == []
 
 
-def test_no_new_import_cycles():
-    new = [c for c in _cycles(_graph()) if c not in KNOWN_CYCLES]
-    assert new == []
+def test_no_import_cycles_anywhere():
+    assert _cycles(_graph()) == []
 
 
 def test_engine_imports_no_outputs_or_service():

@@ -60,7 +60,7 @@ def test_natural_frequencies_from_builder_match_hand_matrix():
     doc = chain_doc(n, m, k, 0.0, 0.1)
     doc["consists"] = [{"name": "train", "vehicles": [{"type": "car", "count": n}]}]
     system, _ = build(validate(doc))
-    f, phi = system.modes()
+    f, phi = system.natural_modes()
     # closed form for a free-free chain of equal masses and springs: w_r = 2 sqrt(k/m) sin(r pi / (2n))
     r = np.arange(n)
     f_ref = 2 * np.sqrt((k / 2) / m) * np.sin(r * np.pi / (2 * n)) / (2 * np.pi)
