@@ -74,7 +74,7 @@ class ConnectionStats:
     t_max_compression_s: float = 0.0
     max_tension_N: float = 0.0  # magnitude
     t_max_tension_s: float = 0.0
-    max_stroke_m: float = 0.0
+    max_gear_travel_m: float = 0.0
 
 
 @dataclass
@@ -258,7 +258,7 @@ class Integrator:
             s.freeze_ref = aux.S.copy()  # a connection whose cycle closes now keeps this force
             exits = [f for f in pending if s.is_link_exit(int(f), aux)]
             if exits:
-                self._select_modes(t, aux)
+                self._select_modes(t, aux, exits)
                 pending = [f for f in pending if f not in exits]
             touched = set()
             for flat in pending:
@@ -278,11 +278,11 @@ class Integrator:
             locked_before = (aux.rigid.copy(), aux.stuck.copy())
         raise SimulationError(f"event cascade did not settle at t = {t:.9f} s")
 
-    def _select_modes(self, t, aux: Aux) -> None:
+    def _select_modes(self, t, aux: Aux, exits=()) -> None:
         """Choose at once which held bodies stay held and which locked connections stay locked
         (the box LCP of consists/constraints.py), apply that choice and log its events."""
         s = self.sys
-        sel = s.select_links(aux)
+        sel = s.select_links(aux, s.exit_bodies(exits) if exits else None)
         s.refreeze(sel.S)
         for name, j, kind in s.apply_selection(sel, aux):
             self._event(t, j, kind, aux, name=name)
@@ -479,6 +479,9 @@ class Integrator:
                     y = ye.copy()
                     dy, aux, g = self._settle(te, y, fired, aux_e)
                     t = te
+                    # the error estimate was of a step whose end lies past the event, in the old mode:
+                    # do not let it grow the step that starts in the new one
+                    err = max(err, 0.9**5)  # next h = this h
                 else:
                     if opt.refine_peaks:
                         self._peak_samples(t, y, K, h, aux, aux1, 1.0)
@@ -538,7 +541,7 @@ class Integrator:
                 ConnectionStats(
                     max_compression_N=float(self._peak_c[j]), t_max_compression_s=float(self._t_c[j]),
                     max_tension_N=float(self._peak_t[j]), t_max_tension_s=float(self._t_t[j]),
-                    max_stroke_m=float(self._stroke[j]),
+                    max_gear_travel_m=float(self._stroke[j]),
                 )
             )
         energy = {

@@ -71,7 +71,7 @@ def summary(result: RunResult, system: TrainSystem, sc: Scenario) -> dict:
             "t_max_tension_s": st.t_max_tension_s,
             "max_compression_N": st.max_compression_N,
             "t_max_compression_s": st.t_max_compression_s,
-            "max_stroke_m": st.max_stroke_m,
+            "max_gear_travel_m": st.max_gear_travel_m,
             "stored_J": float(result.stored_J[j]),
             "dissipated_J": float(result.dissipated_J[j]),
         })

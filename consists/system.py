@@ -259,15 +259,65 @@ class TrainSystem:
             k -= fe.n_guards
         return False
 
-    def select_links(self, aux: Aux) -> "LinkSelection":
+    def exit_bodies(self, flats: Sequence[int]) -> np.ndarray:
+        """The bodies that the link exits ``flats`` (guard indices, :meth:`is_link_exit`) act on."""
+        nc = self.conns.n_guards
+        out = []
+        for flat in flats:
+            if flat < nc:
+                j = self.conns.connection_of(int(flat))
+                out += [int(self.front[j]), int(self.rear[j])]
+                continue
+            k = int(flat) - nc
+            for fe in self.external:
+                if k < fe.n_guards:
+                    out.append(int(fe.bodies[k]))
+                    break
+                k -= fe.n_guards
+        return np.array(out, dtype=np.int64)
+
+    def _rigid_group(self, rigid: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+        """Mask of the bodies joined to ``seeds`` by locked connections (a walk over those groups only;
+        a wall, of infinite mass, does not join what lies on its two sides)."""
+        if getattr(self, "_incident", None) is None:
+            inc = [[] for _ in range(self.n)]
+            for j, (a, b) in enumerate(zip(self.front.tolist(), self.rear.tolist())):
+                inc[a].append(j)
+                inc[b].append(j)
+            self._incident = inc
+        front, rear, minv = self.front, self.rear, self.minv
+        seen = {int(b) for b in seeds}
+        stack = [b for b in seen if minv[b] > 0]
+        while stack:
+            b = stack.pop()
+            for j in self._incident[b]:
+                if rigid[j]:
+                    o = int(front[j]) if int(rear[j]) == b else int(rear[j])
+                    if o not in seen:
+                        seen.add(o)
+                        if minv[o] > 0:
+                            stack.append(o)
+        mask = np.zeros(self.n, dtype=bool)
+        mask[list(seen)] = True
+        return mask
+
+    def select_links(self, aux: Aux, near: np.ndarray | None = None) -> "LinkSelection":
         """The box LCP over every link that may hold now (locked connections, braked bodies that are
-        held or stand at zero speed), solved for all of them at once."""
+        held or stand at zero speed), solved for all of them at once. With ``near`` (bodies), only
+        over the groups of bodies joined by locked connections that contain them: at an event
+        instant the other groups' forces do not change (every other connection is compliant), so
+        their links stay within bounds, and the selection costs what the groups hold, not the train."""
         conns = np.flatnonzero(aux.rigid)
+        in_scope = np.ones(self.n, dtype=bool)
+        if near is not None and near.size:
+            in_scope = self._rigid_group(aux.rigid, near)
+            conns = conns[in_scope[self.front[conns]] & in_scope[self.rear[conns]]]
         S_comp = np.where(aux.rigid, 0.0, aux.S)
         F = aux.F_ext.copy()
         stand, cap, bref = [], [], []
         for fe in self._static():
             ks = fe.standing(aux.v)
+            ks = ks[in_scope[fe.bodies[ks]]]
             c = fe.capacity_N(aux.t, np.zeros(fe.nb))[ks]
             body = fe.bodies[ks]
             keep = ~self.fixed[body]

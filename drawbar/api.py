@@ -354,7 +354,7 @@ class Run:
         return pd.DataFrame({
             "max_tension_kN": view["max_tension_N"] / 1e3, "t_max_tension_s": view["t_max_tension_s"],
             "max_compression_kN": view["max_compression_N"] / 1e3, "t_max_compression_s": view["t_max_compression_s"],
-            "max_stroke_mm": view["max_stroke_m"] * 1e3, "dissipated_kJ": view["dissipated_J"] / 1e3,
+            "max_stroke_mm": view["max_gear_travel_m"] * 1e3, "dissipated_kJ": view["dissipated_J"] / 1e3,
         }, index=view.index)
 
     def _repr_html_(self) -> str:

@@ -27,7 +27,7 @@ import pandas as pd
 from .files import write_atomic
 
 #: per-connection quantities compared (summary.json ``connections[]`` keys)
-QUANTITIES = ("max_tension_N", "max_compression_N", "max_stroke_m", "stored_J", "dissipated_J")
+QUANTITIES = ("max_tension_N", "max_compression_N", "max_gear_travel_m", "stored_J", "dissipated_J")
 ENERGY_KEYS = ("initial_kinetic_J", "final_kinetic_J", "stored_J", "dissipated_J", "external_work_J",
                "balance_error_J")
 ALIGN_CHOICES = ("index", "name")
@@ -68,6 +68,8 @@ def load_run(path: str | os.PathLike, label: str | None = None) -> RunData:
     rows = []
     extra = {c.get("connection"): c for c in (doc.get("coupler_forces") or {}).get("connections", [])}
     for c in conns:
+        if "max_stroke_m" in c and "max_gear_travel_m" not in c:  # a run folder written before 2026-12-16
+            c = {**c, "max_gear_travel_m": c["max_stroke_m"]}
         missing = [q for q in ("name", "index", *QUANTITIES) if q not in c]
         if missing:
             raise CompareError(f"{sj}: connections[{c.get('index', '?')}] lacks {missing}")

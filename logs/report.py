@@ -74,7 +74,7 @@ def _crash_stack(front, rear) -> bool:
 # --- the table ------------------------------------------------------------------------------------
 COLUMNS = ["connection", "index", "front_vehicle", "rear_vehicle", "distance_from_head_m", "max_tension_N",
            "t_max_tension_s", "track_position_max_tension_m", "max_compression_N", "t_max_compression_s",
-           "track_position_max_compression_m", "max_stroke_m", "units_in_series", "max_stroke_per_gear_m",
+           "track_position_max_compression_m", "max_gear_travel_m", "units_in_series", "max_stroke_per_gear_m",
            "stored_J", "dissipated_J", "max_cycle_energy_per_gear_J", "util_gear_force", "util_gear_travel",
            "util_gear_capacity", "util_coupler_tension", "util_coupler_compression", "rated_gear_force_N",
            "rated_gear_travel_m", "rated_gear_capacity_J", "rated_coupler_tension_N", "rated_coupler_compression_N"]
@@ -117,9 +117,9 @@ def coupler_table(result, system, info, sc, history) -> pd.DataFrame:
             "max_compression_N": st.max_compression_N,
             "t_max_compression_s": st.t_max_compression_s,
             "track_position_max_compression_m": track_pos(st.t_max_compression_s) if st.max_compression_N > 0 else float("nan"),
-            "max_stroke_m": st.max_stroke_m,
+            "max_gear_travel_m": st.max_gear_travel_m,
             "units_in_series": int(n_units),
-            "max_stroke_per_gear_m": st.max_stroke_m / n_units,
+            "max_stroke_per_gear_m": st.max_gear_travel_m / n_units,
             "stored_J": float(result.stored_J[j]),
             "dissipated_J": float(result.dissipated_J[j]),
             "max_cycle_energy_per_gear_J": float(cyc[j]) / n_units if cyc is not None else float("nan"),
@@ -399,7 +399,7 @@ def _fmt_table(df: pd.DataFrame) -> str:
     rows = []
     for r in df.to_dict(orient="records"):
         rows.append(dict(r, max_tension_kN=r["max_tension_N"] / 1e3, max_compression_kN=r["max_compression_N"] / 1e3,
-                         max_stroke_mm=r["max_stroke_m"] * 1e3, dissipated_kJ=r["dissipated_J"] / 1e3,
+                         max_stroke_mm=r["max_gear_travel_m"] * 1e3, dissipated_kJ=r["dissipated_J"] / 1e3,
                          cycle_kJ=r["max_cycle_energy_per_gear_J"] / 1e3))
     cols = list(_CONN_COLS) + [(_UTIL_HEAD[c], c, "{:.2f}") for c in _UTIL_TEXT if df[c].notna().any()]
     return _table(rows, cols)

@@ -59,16 +59,25 @@ def recorders(out: Path, sc, mcap: bool = True, rrd: bool = True):
 
 
 def warm_up() -> None:
-    """Import the engine and the output writers now, so a worker's first run is not slowed by imports."""
+    """Import the engine, the output writers and the plotting library, and load the compiled kernel
+    (when numba is there), so that a worker's first run is not slowed by any of it: its wall-time
+    limit counts from the start of the run."""
     import importlib
 
     import drawbar.consists.run  # noqa: F401
+    from drawbar.consists.kernel import compiled_available
+    from drawbar.consists.kernel import warm_up as load_kernel
 
-    for mod in ("drawbar.logs.mcap_writer", "drawbar.logs.rerun_writer", "drawbar.logs.report", "drawbar.logs.budget_report"):
+    for mod in ("drawbar.logs.mcap_writer", "drawbar.logs.rerun_writer", "drawbar.logs.report",
+                "drawbar.logs.budget_report", "matplotlib.pyplot"):
         try:
+            if mod == "matplotlib.pyplot":
+                importlib.import_module("matplotlib").use("Agg")
             importlib.import_module(mod)
         except ImportError:
             pass
+    if compiled_available():
+        load_kernel()
 
 
 class _PhaseMark:

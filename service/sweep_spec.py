@@ -18,14 +18,14 @@ from drawbar.consists.scenario import ScenarioError, _pydantic_problems, validat
 
 from .sweep_paths import lookup, parse_path, set_path
 
-DEFAULT_OUTPUTS = ("status", "peak_compression_N", "peak_tension_N", "max_stroke_m", "energy.dissipated_J",
+DEFAULT_OUTPUTS = ("status", "peak_compression_N", "peak_tension_N", "max_gear_travel_m", "energy.dissipated_J",
                    "energy.balance_error_J")
 
 #: outputs aggregated over every connection of a run
 AGGREGATES = {
     "peak_compression_N": ("max_compression_N", max),
     "peak_tension_N": ("max_tension_N", max),
-    "max_stroke_m": ("max_stroke_m", max),
+    "max_gear_travel_m": ("max_gear_travel_m", max),
     "total_dissipated_J": ("dissipated_J", sum),
 }
 

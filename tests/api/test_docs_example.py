@@ -52,7 +52,7 @@ def test_connections_and_summary_match_the_cli(ns, cli_run):
     assert list(peaks.index) == [c["name"] for c in doc["connections"]]
     assert peaks.index.name == "connection"
     for c in doc["connections"]:
-        for col in ("max_compression_N", "t_max_compression_s", "max_stroke_m", "dissipated_J"):
+        for col in ("max_compression_N", "t_max_compression_s", "max_gear_travel_m", "dissipated_J"):
             assert peaks.loc[c["name"], col] == pytest.approx(c[col], rel=1e-9, abs=1e-9), col
     # the full table equals the CLI's coupler_forces section, column by column
     cf = pd.DataFrame(doc["coupler_forces"]["connections"]).set_index("connection")

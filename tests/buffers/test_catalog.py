@@ -49,7 +49,7 @@ def test_drop_test_peaks_rise_with_speed_and_bottom_out():
         assert s["status"] == "complete", s["reason"]
         c = s["connections"][0]
         peaks.append(c["max_compression_N"])
-        strokes.append(c["max_stroke_m"])
+        strokes.append(c["max_gear_travel_m"])
         kinds.append([e["kind"] for e in s["events"]])
     assert peaks[0] < peaks[1] < peaks[2]
     # 4 mph: relative energy mu v^2/2 = 80 kJ fits in the two gears (2 x 45 kJ): each gear takes half,

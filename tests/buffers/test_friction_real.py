@@ -26,7 +26,7 @@ def test_locked_stiffness_cycle_follows_curves_and_loop_area():
     s, r = wall_cycle(AAR, m, v, t_end=0.6)
     c = s["connections"][0]
     umax = stroke_for(ke, XL, FL)
-    assert abs(c["max_stroke_m"] - umax) < 0.005 * umax
+    assert abs(c["max_gear_travel_m"] - umax) < 0.005 * umax
     K = AAR["k_lock_N_per_m"]
     ftop = np.interp(umax, XL, FL)
     load = r["w"] > 1e-3
@@ -80,7 +80,7 @@ def test_tf880_class_reproduces_its_rating_point():
     v = (2 * 61.7e3 / m) ** 0.5
     s, r = wall_cycle(gear, m, v, t_end=0.6)
     c = s["connections"][0]
-    assert abs(c["max_stroke_m"] - 0.0744) < 0.01 * 0.0744
+    assert abs(c["max_gear_travel_m"] - 0.0744) < 0.01 * 0.0744
     assert abs(c["max_compression_N"] - 2.52e6) < 0.01 * 2.52e6
 
 

@@ -62,7 +62,7 @@ def test_return_spring_closed_form_and_no_orifice_on_return():
     a, b = k * M / (2 * c**2), -k / c
     umax = brentq(lambda u: (V0**2 - a) * math.exp(-2 * c * u / M) + a + b * u, 1e-6, 1.0)
     cc = s["connections"][0]
-    assert abs(cc["max_stroke_m"] - umax) < 1e-3 * umax
+    assert abs(cc["max_gear_travel_m"] - umax) < 1e-3 * umax
     v_out = -s["final_speeds_mps"][1]  # rebounds backwards
     assert abs(v_out - umax * math.sqrt(k / M)) < 1e-3 * umax * math.sqrt(k / M)
     # energy absorbed = the orifice work on compression only
@@ -87,7 +87,7 @@ def test_quasi_static_gas_spring_cycle():
     assert on.sum() > 50, "the buffer was hardly compressed"
     fgas = f0 * (L / (L - r["u"][on])) ** n
     assert np.all(np.abs(r["F"][on] - fgas) < 0.01 * fgas.max())
-    assert abs(s["connections"][0]["max_stroke_m"] - 0.2) < 0.01 * 0.2
+    assert abs(s["connections"][0]["max_gear_travel_m"] - 0.2) < 0.01 * 0.2
     assert abs(loop_area(r["u"], r["F"])) < 0.01 * e_target
     assert s["connections"][0]["dissipated_J"] < 0.01 * e_target
 
@@ -100,7 +100,7 @@ def test_eocc_catalog_unit_holds_a_near_constant_force():
     assert mid.sum() > 50, "no sample in the middle of the stroke"
     f = e.rated["max_force_N"]
     assert np.all(np.abs(r["F"][mid] - f) < 0.1 * f)
-    assert s["connections"][0]["max_stroke_m"] < e.params.travel_m
+    assert s["connections"][0]["max_gear_travel_m"] < e.params.travel_m
 
 
 def _problems(gear):

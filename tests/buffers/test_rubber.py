@@ -38,7 +38,7 @@ def test_cycle_reproduces_curves_and_absorbs_psi(kind):
     fmax = FL(p["travel_m"])
     umax = brentq(lambda u: work(FL, u) - ke, 1e-6, p["travel_m"])
     c = s["connections"][0]
-    assert abs(c["max_stroke_m"] - umax) < 0.005 * umax
+    assert abs(c["max_gear_travel_m"] - umax) < 0.005 * umax
     load, unl = r["w"] >= VT, (r["w"] <= -VT) & (r["u"] > 0)
     assert load.sum() > 50 and unl.sum() > 50
     assert np.all(np.abs(r["F"][load] - FL(r["u"][load])) < 0.01 * fmax)
@@ -61,7 +61,7 @@ def test_rate_dependence_adds_damping_loss():
     t, q = r1["t"][on], lam * FL(r1["u"][on]) * r1["w"][on] ** 2
     damp = float(np.sum(0.5 * (q[1:] + q[:-1]) * np.diff(t)))
     assert damp > 0.05 * s0["connections"][0]["dissipated_J"]  # the effect is not negligible here
-    hyst = PSI * work(FL, s1["connections"][0]["max_stroke_m"])
+    hyst = PSI * work(FL, s1["connections"][0]["max_gear_travel_m"])
     assert abs(s1["connections"][0]["dissipated_J"] - (hyst + damp)) < 0.01 * (hyst + damp)
     # continuous at first contact: the first samples after contact carry (almost) no force
     first = np.flatnonzero(r1["u"] > 0)[:3]

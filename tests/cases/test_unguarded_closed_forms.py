@@ -188,7 +188,7 @@ def test_crumple_zone_accounting_with_survival_space_loaded(kernel):
     absorbed = ke0 - f_max**2 / (2 * ks)
     c = s["connections"][0]
     assert _rel(c["max_compression_N"], f_max) < 1e-3
-    assert _rel(c["max_stroke_m"], s_end + e) < 1e-3
+    assert _rel(c["max_gear_travel_m"], s_end + e) < 1e-3
     assert _rel(c["dissipated_J"], absorbed) < 1e-3
     assert _rel(abs(s["final_speeds_mps"][1]), f_max / math.sqrt(ks * m)) < 1e-3  # rebound
     assert "survival_space_loaded" in [ev["kind"] for ev in s["events"]]

@@ -38,7 +38,7 @@ def test_coupler_stack_crush_below_shear(rel):
     p = (ke - elastic_energy(FP, False)) / FP  # plastic crush of the tube
     x_fp = 0.08 + (FP - FGB) / 300e6 + FP / 400e6
     c = s["connections"][0]
-    assert rel(c["max_stroke_m"], x_fp + p) < 1e-4
+    assert rel(c["max_gear_travel_m"], x_fp + p) < 1e-4
     assert rel(c["dissipated_J"], FP * p) < 1e-4
     assert rel(abs(s["final_speeds_mps"][1]), math.sqrt(2 * elastic_energy(FP, False) / M)) < 1e-3  # elastic rebound
     kinds = [e["kind"] for e in s["events"]]
@@ -83,7 +83,7 @@ def test_crumple_zone_crush_and_permanent_set(rel):
     ke = 0.5 * M * v**2
     smax = 0.05 + (ke - _area(0.05, PTS)) / 2.5e6
     c = s["connections"][0]
-    assert rel(c["max_stroke_m"], smax) < 1e-4
+    assert rel(c["max_gear_travel_m"], smax) < 1e-4
     assert rel(c["dissipated_J"], ke - 2.5e6**2 / (2 * KU)) < 1e-4
     z = b["zones"][0]
     assert rel(z["crush_m"], smax) < 1e-4 and not z["survival_space_loaded"]

@@ -40,7 +40,7 @@ def test_designed_characteristic_crushes_in_order(design):
     # the last level needed crushes but is not used up (the design's stroke for it is an upper bound:
     # part of the energy stays elastic in the solid jolts and comes back as rebound)
     last = design.levels[-1]
-    crush = {c["name"]: c["max_stroke_m"] for c in s["connections"]}
+    crush = {c["name"]: c["max_gear_travel_m"] for c in s["connections"]}
     for n in last.interfaces:
         assert 0 < crush[names[n]] <= last.stroke_m
         assert names[n] not in rep["exhausted_s"]

@@ -24,7 +24,7 @@ def test_run_writes_summary(tmp_path):
     for key in ("t_end_s", "wall_s", "connections", "energy", "events"):
         assert key in s
     c = s["connections"][0]
-    for key in ("name", "max_tension_N", "max_compression_N", "max_stroke_m", "dissipated_J"):
+    for key in ("name", "max_tension_N", "max_compression_N", "max_gear_travel_m", "dissipated_J"):
         assert key in c
     for key in ("initial_kinetic_J", "final_kinetic_J", "stored_J", "dissipated_J", "external_work_J",
                 "balance_error_J"):

@@ -44,7 +44,7 @@ def test_v3_constant_force_crush_into_wall(rel):
     tube = {"model": "deformation_tube", "crush_force_N": fp, "elastic_stiffness_N_per_m": ke}
     s, rec = run_doc(pair_doc(tube, m, None, v, t_end=1.5), kernel="reference")  # no compiled twin
     c = s["connections"][0]
-    assert rel(c["max_stroke_m"], m * v**2 / (2 * fp) + fp / (2 * ke)) < 1e-3
+    assert rel(c["max_gear_travel_m"], m * v**2 / (2 * fp) + fp / (2 * ke)) < 1e-3
     assert rel(c["dissipated_J"], m * v**2 / 2 - fp**2 / (2 * ke)) < 1e-3
 
 

@@ -144,11 +144,13 @@ def test_full_queue_429_retry_after(make_server):
 
 
 def test_wall_time_limit_stops_the_worker(make_server):
-    s = make_server(workers=1, max_wall_s=4)
+    # the limit leaves the short impact run (report included) room on a loaded machine: a fresh
+    # worker loads everything before it takes a run, so the limit counts the run alone
+    s = make_server(workers=1, max_wall_s=10)
     with s.client() as c:
         slow = c.post("/v1/runs", json={"scenario": slow_doc()}).json()
         st = wait_final(c, slow["id"])
-        assert st["status"] == "failed" and "wall-time limit of 4 s exceeded" in st["error"]
+        assert st["status"] == "failed" and "wall-time limit of 10 s exceeded" in st["error"]
         assert 0 < st["progress"]["t_sim_s"] < 300
         ok = wait_final(c, c.post("/v1/runs", json={"scenario": impact_doc()}).json()["id"])
         assert ok["status"] == "complete", ok  # a fresh worker took over

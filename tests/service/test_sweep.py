@@ -19,7 +19,7 @@ from .conftest import EXAMPLE, ROOT, impact_doc
 
 SPEEDS = [round(1.0 + 0.2 * i, 6) for i in range(25)]
 MASSES = [40e3, 60e3, 80e3, 100e3]
-OUTPUTS = ["status", "peak_compression_N", "max_stroke_m", "energy.dissipated_J", "connections[0].t_max_compression_s"]
+OUTPUTS = ["status", "peak_compression_N", "max_gear_travel_m", "energy.dissipated_J", "connections[0].t_max_compression_s"]
 
 
 def _spec(**kw):
