@@ -268,13 +268,18 @@ def run_anchor(chain: dict, t_end_s: float | None = None, dt: float = DT_S, k_lo
 
 # --- the bench ---------------------------------------------------------------------------------------
 def _drawbar_figures(result, system) -> dict:
-    """Final displacements and speeds, peaks per connection and each vehicle's first brake hold."""
+    """Final displacements and speeds, peaks per connection and each vehicle's first stop: its first
+    brake hold, or, for a vehicle that comes to rest locked to held neighbours (never held itself),
+    the instant its speed last went through zero (its last ``brake_reversal``)."""
     x, v = system.split(result.y)[:2]
-    first = {}
+    first, through_zero = {}, {}
     for e in result.events:
         body = e.element.rsplit(":", 1)[-1]  # 'brakes:<vehicle name>'
         if e.kind == "brake_hold" and body not in first:
             first[body] = e.t
+        elif e.kind == "brake_reversal":
+            through_zero[body] = e.t
+    first = {**{b: t for b, t in through_zero.items() if b not in first}, **first}
     t_stop = np.array([first.get(name, -1.0) for name in system.body_names])
     return {"displacement_m": np.asarray(x) - np.asarray(system.x0), "v_mps": np.asarray(v),
             "max_compression_N": np.array([s.max_compression_N for s in result.stats]),
