@@ -56,7 +56,7 @@ class Cluster:
             self.client = Client(address, timeout="30s")
         else:
             self.cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                        dashboard_address=None, silence_logs=logging.ERROR)
+                                        dashboard_address=":0", silence_logs=logging.ERROR)  # any free port: two sweeps at once do not collide on 8787
             self.client = Client(self.cluster)
 
     def close(self) -> None:

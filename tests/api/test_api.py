@@ -153,7 +153,7 @@ def test_sweep_on_an_in_process_cluster():
 
     sc = drawbar.load(IMPACT)
     speeds = [3.6, 7.2]
-    with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None) as client:
+    with Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=":0") as client:
         table = drawbar.sweep(sc, {"consists[1].speed_kmh": speeds, "vehicles.wagon.mass_kg": np.array([40e3, 80e3])},
                               outputs=["status", "peak_compression_N"], client=client)
     assert table.index.name == "point" and len(table) == 4

@@ -55,9 +55,10 @@ def test_one_gear_changed_differs_only_where_it_acts(runs):
     assert c.most_changed == changed
     assert abs(d[(changed, "max_compression_N")]) > 0.05 and abs(d[(changed, "dissipated_J")]) > 0.5
     # B|C is never loaded: exactly zero; A|B shares only the integrator's step sequence with C|D, so its
-    # values agree to the integration tolerance, not bit for bit
+    # values agree to the integration tolerance, not bit for bit (its dissipated energy, 60 kJ exactly
+    # in the limit, differs by 3.2e-6 between the two runs at rtol 1e-7, 7.6e-8 at 1e-8, 6.1e-9 at 1e-9)
     assert np.all(d.xs("B.001|C.001") == 0.0)
-    assert np.max(np.abs(d.xs("A.001|B.001"))) < 1e-6
+    assert np.max(np.abs(d.xs("A.001|B.001"))) < 1e-5
     budget = c.budgets.set_index(["interface", "energy"])["delta[spring_d]"]
     assert abs(budget[(changed, "dissipated_J")]) > 1e4 and abs(budget[("A.001|B.001", "dissipated_J")]) < 1.0
 
