@@ -171,10 +171,8 @@ class Integrator:
     def _event(self, t, j, kind, aux: Aux, name=None):
         vals = {"force_N": float(aux.S[j]), "stroke_m": float(aux.d[j]), "stroke_rate_mps": float(aux.dd[j])} if j >= 0 else {}
         e = Event(t=t, element=name or self.sys.conns.names[j], kind=kind, values=vals)
-        if self._deferred is not None:  # inside a settle: logged when it ends (_flush_settle)
+        if self._deferred is not None:  # inside a settle (at most max_cascade passes): logged when it ends
             self._deferred.append(e)
-            if len(self._deferred) > self.opt.max_events:
-                raise SimulationError(f"more than {self.opt.max_events} events at t = {t:.9f} s")
             return
         self._log(e)
 
@@ -479,9 +477,6 @@ class Integrator:
                     y = ye.copy()
                     dy, aux, g = self._settle(te, y, fired, aux_e)
                     t = te
-                    # the error estimate was of a step whose end lies past the event, in the old mode:
-                    # do not let it grow the step that starts in the new one
-                    err = max(err, 0.9**5)  # next h = this h
                 else:
                     if opt.refine_peaks:
                         self._peak_samples(t, y, K, h, aux, aux1, 1.0)
@@ -496,7 +491,10 @@ class Integrator:
                     dy, aux, g = self._settle(t, y)
                 self._sample(y, aux)
                 self.n_steps += 1
-                h *= min(5.0, 0.9 * max(err, 1e-10) ** -0.2)
+                grow = min(5.0, 0.9 * max(err, 1e-10) ** -0.2)
+                # after an event the error estimate was of a step that ran past it in the old mode:
+                # it may shrink the next step, never grow it
+                h *= min(grow, 1.0) if cand.size else grow
                 if self.progress is not None and time.perf_counter() - last_progress > 0.5:
                     self.progress(t, t_end)
                     last_progress = time.perf_counter()

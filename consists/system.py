@@ -125,6 +125,10 @@ class TrainSystem:
         self.ny = 2 * self.n + self.m + self.k_ext
         self._rigid_cache_key = None
         self._rigid_cache = None
+        self._incident: list[list[int]] = [[] for _ in range(self.n)]  # connections at each body
+        for j, (a, b) in enumerate(zip(self.front.tolist(), self.rear.tolist())):
+            self._incident[a].append(j)
+            self._incident[b].append(j)
         self.frozen: dict[int, float] = {}  # locked connections closing a cycle through the ground: force, N
         self.freeze_ref: np.ndarray | None = None  # forces a connection is frozen at when its cycle closes
         self.n_ext_guards = sum(fe.n_guards for fe in self.external)
@@ -226,20 +230,25 @@ class TrainSystem:
             return ("conn", self.conns.connection_of(flat))
         return ("ext", flat - nc)
 
-    def reset(self, flat: int, aux: Aux) -> tuple[str, int, str]:
-        """Apply the event of guard ``flat``: (element name, connection index or -1, kind)."""
-        nc = self.conns.n_guards
-        if flat < nc:
-            j, kind = self.conns.reset(flat, aux.d, aux.dd, aux.S, aux.cache)
-            return self.conns.names[j], j, kind
-        k = flat - nc
+    def _external_guard(self, flat: int) -> tuple[ExternalForce, int]:
+        """The external force that guard ``flat`` (past the connections' guards) belongs to, and its
+        own guard index."""
+        k = int(flat) - self.conns.n_guards
         for fe in self.external:
             if k < fe.n_guards:
-                body, kind = fe.reset(k, aux.t, aux.x, aux.v, aux.reaction)
-                self.state_version += 1
-                return f"{fe.name}:{self.body_names[body]}", -1, kind
+                return fe, k
             k -= fe.n_guards
         raise IndexError(flat)
+
+    def reset(self, flat: int, aux: Aux) -> tuple[str, int, str]:
+        """Apply the event of guard ``flat``: (element name, connection index or -1, kind)."""
+        if flat < self.conns.n_guards:
+            j, kind = self.conns.reset(flat, aux.d, aux.dd, aux.S, aux.cache)
+            return self.conns.names[j], j, kind
+        fe, k = self._external_guard(flat)
+        body, kind = fe.reset(k, aux.t, aux.x, aux.v, aux.reaction)
+        self.state_version += 1
+        return f"{fe.name}:{self.body_names[body]}", -1, kind
 
     # --- mode selection at an event instant (consists/constraints.py) ------------------------------
     def _static(self):
@@ -252,12 +261,8 @@ class TrainSystem:
         if flat < nc:
             key, _, _ = self.conns.owner(flat)
             return key != "" and bool(aux.rigid[self.conns.connection_of(flat)])
-        k = flat - nc
-        for fe in self.external:
-            if k < fe.n_guards:
-                return hasattr(fe, "standing") and bool(fe.held[k])
-            k -= fe.n_guards
-        return False
+        fe, k = self._external_guard(flat)
+        return hasattr(fe, "standing") and bool(fe.held[k])
 
     def exit_bodies(self, flats: Sequence[int]) -> np.ndarray:
         """The bodies that the link exits ``flats`` (guard indices, :meth:`is_link_exit`) act on."""
@@ -268,23 +273,13 @@ class TrainSystem:
                 j = self.conns.connection_of(int(flat))
                 out += [int(self.front[j]), int(self.rear[j])]
                 continue
-            k = int(flat) - nc
-            for fe in self.external:
-                if k < fe.n_guards:
-                    out.append(int(fe.bodies[k]))
-                    break
-                k -= fe.n_guards
+            fe, k = self._external_guard(flat)
+            out.append(int(fe.bodies[k]))
         return np.array(out, dtype=np.int64)
 
     def _rigid_group(self, rigid: np.ndarray, seeds: np.ndarray) -> np.ndarray:
         """Mask of the bodies joined to ``seeds`` by locked connections (a walk over those groups only;
         a wall, of infinite mass, does not join what lies on its two sides)."""
-        if getattr(self, "_incident", None) is None:
-            inc = [[] for _ in range(self.n)]
-            for j, (a, b) in enumerate(zip(self.front.tolist(), self.rear.tolist())):
-                inc[a].append(j)
-                inc[b].append(j)
-            self._incident = inc
         front, rear, minv = self.front, self.rear, self.minv
         seen = {int(b) for b in seeds}
         stack = [b for b in seen if minv[b] > 0]
