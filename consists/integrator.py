@@ -410,27 +410,36 @@ class Integrator:
     def _peak_samples(self, t0, y0, K, h, aux0: Aux, aux1: Aux, theta_end):
         """Extra samples where a stroke rate changes sign inside the step (a force extremum), for the
         connections where that extremum could be a new peak (within 30 % of the largest so far), and at
-        the force extrema of rate-dependent connections; all of them in time order."""
+        the force extrema of rate-dependent connections. A flip is a property of one connection: its
+        peak is updated from that connection alone at its own instant, and a recorder is sent a whole
+        sample only where a peak rose (so the recorded series holds every peak)."""
         thetas = list(self._rate_peak_samples(t0, y0, K, h, aux0, aux1, theta_end))
-        thetas += list(self._flip_thetas(y0, K, h, aux0, aux1, theta_end))
+        J, th = self._flip_thetas(y0, K, h, aux0, aux1, theta_end)
+        if J.size:
+            raised = self._flip_peaks(t0, y0, K, h, J, th, theta_end)
+            if self._listening:
+                thetas += list(raised)
         if thetas:
             self._sample_at(t0, y0, K, h, np.asarray(thetas, dtype=float), theta_end)
 
     def _flip_thetas(self, y0, K, h, aux0: Aux, aux1: Aux, theta_end):
+        """The compliant connections near their peak whose stroke rate changes sign inside the step, and
+        the fraction of the step at which it does (bisection on the dense output of their speeds)."""
         s = self.sys
+        none = np.zeros(0, dtype=np.int64), np.zeros(0)
         flip = (aux0.dd * aux1.dd < 0) & ~aux0.rigid & ~aux1.rigid
         if not flip.any():
-            return []
+            return none
         near = np.maximum(np.abs(aux0.S), np.abs(aux1.S)) >= self.PEAK_NEAR * np.maximum(self._peak_c, self._peak_t)
         J = np.flatnonzero(flip & near)
         if J.size == 0:
-            return []
+            return none
         n = s.n
         rows = np.concatenate([n + s.rear[J], n + s.front[J]])
         Q = K[:, rows].T @ _P  # dense output of the speeds involved only
         y0r = y0[rows]
         if s.kernel is not None:
-            return s.kernel.flip_thetas(y0r, Q, h, aux0.dd[J], theta_end, J.size)
+            return J, s.kernel.flip_thetas(y0r, Q, h, aux0.dd[J], theta_end, J.size)
 
         def rate(theta):
             p = np.stack([theta, theta**2, theta**3, theta**4], axis=1)
@@ -447,7 +456,36 @@ class Integrator:
             a = np.where(left, m, a)
             fa = np.where(left, fm, fa)
             b = np.where(left, b, m)
-        return 0.5 * (a + b)
+        return J, 0.5 * (a + b)
+
+    def _flip_peaks(self, t0, y0, K, h, J, th, theta_end) -> np.ndarray:
+        """Update the peaks (and gear travels) of connections ``J`` with their force at their own flip
+        ``th`` (rounded as :meth:`_sample_at` rounds, so a whole sample there gives the same numbers);
+        returns the fractions of the step where a peak rose."""
+        s = self.sys
+        th = np.round(th, 6)
+        keep = (th > 0) & (th < theta_end)
+        J, th = J[keep], th[keep]
+        if J.size == 0:
+            return th
+        if s.kernel is not None:
+            S, d = s.kernel.forces_at(y0, K, h, th, J)
+        else:  # the reference path: a train evaluation per distinct instant
+            S, d = np.empty(J.size), np.empty(J.size)
+            for u in np.unique(th):
+                at = th == u
+                _, aux_m = self._eval(t0 + u * h, self._dense(y0, K, h, u))
+                S[at], d[at] = aux_m.S[J[at]], aux_m.d[J[at]]
+        t = t0 + th * h
+        up_c, up_t = S > self._peak_c[J], -S > self._peak_t[J]
+        self._peak_c[J[up_c]], self._t_c[J[up_c]] = S[up_c], t[up_c]
+        self._peak_t[J[up_t]], self._t_t[J[up_t]] = -S[up_t], t[up_t]
+        c = s.conns
+        side = c.side[J]
+        off = np.where(side > 0, c.off_c[J], -c.off_t[J])
+        travel = np.where(side != 0, np.maximum(side * (d - off), 0.0), 0.0)
+        self._stroke[J] = np.maximum(self._stroke[J], travel)
+        return th[up_c | up_t]
 
     def _sample_at(self, t0, y0, K, h, thetas, theta_end):
         for th in np.unique(np.round(thetas, 6)):

@@ -12,7 +12,7 @@ from drawbar.consists.system import Aux, TrainSystem
 from .elements import FRICTION_THEORETICAL
 from .lower import air_dynamic, schedule_segments
 from .rhs import evaluate as _evaluate
-from .solver import A, B, C, E, PD, dense, flip_thetas, locate, step, track_peaks
+from .solver import A, B, C, E, PD, dense, flip_thetas, forces_at, locate, step, track_peaks
 
 
 def _interruptible(method):
@@ -150,6 +150,11 @@ class CompiledSystem:
     @_interruptible
     def flip_thetas(self, y0r, Q, h, fa, theta_end, nj):
         return flip_thetas(y0r, Q, h, fa, theta_end, nj)
+
+    @_interruptible
+    def forces_at(self, y0, K, h, thetas, J):
+        self.sync()
+        return forces_at(y0, K, h, thetas, J, self.sys.n, self.P, self.D, PD)
 
     @_interruptible
     def track_peaks(self, aux, peak_c, t_c, peak_t, t_t, stroke):

@@ -333,3 +333,27 @@ def guard_values(y, cand, P, D):
         out[q] = gbuf[c]
     return out, True
 
+
+@njit(cache=True)
+def connection_force(j, x_f, x_r, v_f, v_r, P, D, scratch, gbuf):
+    """Force ``S`` and stroke ``d`` of compliant connection ``j`` from the positions and speeds of its
+    two bodies alone: the same arithmetic as :func:`evaluate` for it (a locked or frozen connection
+    needs the whole train, which callers exclude)."""
+    (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
+     ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
+     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
+     tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
+     a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = P
+    z, side, off_t = D[0], D[1], D[2]
+    d = (x_r - x_f) - x0d[j]
+    s = side[j]
+    if s == OPEN:
+        return 0.0, d
+    i = buff_inst[j] if s > 0 else draft_inst[j]
+    if i < 0:
+        return 0.0, d
+    off = off_c[j] if s > 0 else -off_t[j]
+    u = s / scale[j] * (d - off)
+    w = s / scale[j] * (v_r - v_f)
+    return s * _instance(ik[i, 0], i, u, w, z, pf, ik, tx, ty, gbuf, 0, False, scratch), d
+

@@ -11,7 +11,7 @@ from numba import njit
 
 from drawbar.consists import integrator as _ref
 
-from .rhs import evaluate, guard_values
+from .rhs import connection_force, evaluate, guard_values
 
 A = np.zeros((6, 6))
 for _i, _row in enumerate(_ref._A):
@@ -168,6 +168,33 @@ def flip_thetas(y0r, Q, h, fa, theta_end, nj):
             else:
                 b[q] = m
     return 0.5 * (a + b)
+
+
+@njit(cache=True)
+def forces_at(y0, K, h, thetas, J, n, P, D, PD):
+    """Force and stroke of compliant connections ``J[q]``, each at its own fraction ``thetas[q]`` of the
+    step, from the dense output of its two bodies only (O(1) per connection, not a train evaluation)."""
+    nj = J.size
+    S = np.empty(nj)
+    d = np.empty(nj)
+    front, rear = P[8], P[9]
+    scratch = np.empty(4)
+    gbuf = np.empty(64)
+    c = np.empty(7)
+    for q in range(nj):
+        th = thetas[q]
+        for s in range(7):
+            c[s] = h * (PD[s, 0] * th + PD[s, 1] * th**2 + PD[s, 2] * th**3 + PD[s, 3] * th**4)
+        j = J[q]
+        yv = np.empty(4)
+        for r, row in enumerate((front[j], rear[j], n + front[j], n + rear[j])):
+            acc = y0[row]
+            for s in range(7):
+                if c[s] != 0.0:
+                    acc += c[s] * K[s, row]
+            yv[r] = acc
+        S[q], d[q] = connection_force(j, yv[0], yv[1], yv[2], yv[3], P, D, scratch, gbuf)
+    return S, d
 
 
 @njit(cache=True)

@@ -354,7 +354,8 @@ class _CompareEvery:
     """A recorder that, at every n-th sample of a compiled run, evaluates the same state on both paths."""
 
     def __init__(self, system, every=5):
-        self.sys, self.every, self.k, self.checked, self.worst = system, every, 0, 0, 0.0
+        self.sys, self.every, self.k, self.checked = system, every, 0, 0
+        self.worst, self.worst_guard = 0.0, 0.0
 
     def start(self, meta):
         pass
@@ -381,7 +382,8 @@ class _CompareEvery:
             s.kernel = kern
         sc = np.maximum(np.abs(dy_r), 1.0)
         gs = np.maximum(np.abs(g_r), 1.0)
-        self.worst = max(self.worst, float(np.max(np.abs(dy_k - dy_r) / sc)), float(np.max(np.abs(ak.g - g_r) / gs)))
+        self.worst = max(self.worst, float(np.max(np.abs(dy_k - dy_r) / sc)))
+        self.worst_guard = max(self.worst_guard, float(np.max(np.abs(ak.g - g_r) / gs)))
         np.testing.assert_array_equal(ak.rigid, ar.rigid)
         self.checked += 1
 
@@ -390,7 +392,8 @@ class _CompareEvery:
                                   "en15227_s2_80t_wagon.toml"])
 def test_every_visited_state_evaluates_alike(name):
     """Along a whole compiled run, the evaluations (derivatives and every guard) in the states visited,
-    modes included, equal the reference's to round-off. (Not scenario 3: where the obstacle's crumple
+    modes included, equal the reference's: derivatives to round-off, guards to the tolerance of the
+    series split (below). (Not scenario 3: where the obstacle's crumple
     zone ends its ramp the series split ``f_A(u_A) = f_B(u - u_A)`` has more than one root, the
     unit's front end softening, and the reference's split, warm-started from its previous one, may
     take another root than the compiled bracket: ``test_series_crash_presets_run_compiled_and_converge``.)"""
@@ -405,6 +408,10 @@ def test_every_visited_state_evaluates_alike(name):
     assert result.status == "complete"
     assert rec.checked > 50
     assert rec.worst < 1e-9
+    # a series member's guards are strokes of the split f_A(u_A) = f_B(u - u_A), solved on each path
+    # to a force tolerance of 1e-12 (|f| + 1) N: near zero force, where a member's curve is flat, the
+    # split stroke is fixed only to some 1e-8 m (8.4e-9 seen on scenario 2 at 0.061 s, connection at 2 N)
+    assert rec.worst_guard < 5e-8
 
 
 def test_without_numba_runs_take_the_reference_path():

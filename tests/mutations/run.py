@@ -99,6 +99,10 @@ MUTATIONS = (
     Mutation("stop_margin_lost", "a car coming to rest slides back without the slip guard's margin", (
         Edit("consists/system.py", "c = c + np.where(np.isin(ks, stops_here), fe.eps[ks], 0.0)", "c = c"),
     ), ("tests/cases/test_braking_closed_form.py",)),
+    Mutation("flip_peak_wrong_side", "a flip's peak sample reads the buffer side's element on the draft side too", (
+        Edit("consists/kernel/rhs.py", "i = buff_inst[j] if s > 0 else draft_inst[j]\n    if i < 0:\n        return 0.0, d",
+             "i = buff_inst[j]\n    if i < 0:\n        return 0.0, d"),
+    ), ("tests/engine/test_peak_samples.py", "tests/engine/test_verification.py")),
     Mutation("solid_release_while_compressing", "a solid theoretical friction gear released while compressing", (
         Edit("buffers/friction_theoretical.py", "np.minimum(self.travel - u, -w - W_EPS_MPS)", "self.travel - u"),
         Edit("consists/kernel/elements.py", "g0 = min(T - u, -w - W_EPS_MPS)", "g0 = T - u"),
