@@ -135,20 +135,28 @@ class Integrator:
         p = np.cumprod(np.full(4, theta))
         return y0 + h * (K.T @ (_P @ p))
 
-    def _sample(self, y, aux: Aux):
+    def _track_peaks(self, aux: Aux) -> None:
+        """Largest compression and tension of every connection with their times, and gear travels."""
+        s = self.sys
+        if s.kernel is not None:
+            s.kernel.track_peaks(aux, self._peak_c, self._t_c, self._peak_t, self._t_t, self._stroke)
+            return
+        S = aux.S
+        c = S > self._peak_c
+        self._peak_c = np.where(c, S, self._peak_c)
+        self._t_c = np.where(c, aux.t, self._t_c)
+        tt = -S > self._peak_t
+        self._peak_t = np.where(tt, -S, self._peak_t)
+        self._t_t = np.where(tt, aux.t, self._t_t)
+        self._stroke = np.maximum(self._stroke, s.conns.gear_stroke(aux.d))
+
+    def _sample(self, y, aux: Aux, track: bool = True):
+        """Track the peaks (unless ``track`` is False) and send a recorder the sample."""
         s = self.sys
         x, v, W, Wext = s.split(y)
         S = aux.S
-        if s.kernel is not None:
-            s.kernel.track_peaks(aux, self._peak_c, self._t_c, self._peak_t, self._t_t, self._stroke)
-        else:
-            c = S > self._peak_c
-            self._peak_c = np.where(c, S, self._peak_c)
-            self._t_c = np.where(c, aux.t, self._t_c)
-            tt = -S > self._peak_t
-            self._peak_t = np.where(tt, -S, self._peak_t)
-            self._t_t = np.where(tt, aux.t, self._t_t)
-            self._stroke = np.maximum(self._stroke, s.conns.gear_stroke(aux.d))
+        if track:
+            self._track_peaks(aux)
         if not self._listening:
             return
         d, dd, work, version = aux.d.copy(), aux.dd.copy(), W.copy(), s.conns.version
@@ -415,12 +423,10 @@ class Integrator:
         sample only where a peak rose (so the recorded series holds every peak)."""
         thetas = list(self._rate_peak_samples(t0, y0, K, h, aux0, aux1, theta_end))
         J, th = self._flip_thetas(y0, K, h, aux0, aux1, theta_end)
-        if J.size:
-            raised = self._flip_peaks(t0, y0, K, h, J, th, theta_end)
-            if self._listening:
-                thetas += list(raised)
-        if thetas:
-            self._sample_at(t0, y0, K, h, np.asarray(thetas, dtype=float), theta_end)
+        raised = self._flip_peaks(t0, y0, K, h, J, th, theta_end) if J.size else []
+        record = raised if self._listening else []  # for the recorder only: peaks do not depend on one
+        if len(thetas) or len(record):
+            self._sample_at(t0, y0, K, h, thetas, theta_end, record)
 
     def _flip_thetas(self, y0, K, h, aux0: Aux, aux1: Aux, theta_end):
         """The compliant connections near their peak whose stroke rate changes sign inside the step, and
@@ -487,12 +493,16 @@ class Integrator:
         self._stroke[J] = np.maximum(self._stroke[J], travel)
         return th[up_c | up_t]
 
-    def _sample_at(self, t0, y0, K, h, thetas, theta_end):
-        for th in np.unique(np.round(thetas, 6)):
+    def _sample_at(self, t0, y0, K, h, thetas, theta_end, record_only=()):
+        """Whole samples at fractions of the step, in time order: at ``thetas`` they also update the
+        peaks, at ``record_only`` they go to the recorder only."""
+        tracked = np.round(np.asarray(thetas, dtype=float), 6)
+        extra = np.round(np.asarray(record_only, dtype=float), 6)
+        for th in np.unique(np.concatenate([tracked, extra])):
             if 0 < th < theta_end:
                 ym = self._dense(y0, K, h, th)
                 _, aux_m = self._eval(t0 + th * h, ym)
-                self._sample(ym, aux_m)
+                self._sample(ym, aux_m, track=bool(np.any(tracked == th)))
 
     # --- main loop ----------------------------------------------------------------------------
     def run(self, t_end: float) -> RunResult:

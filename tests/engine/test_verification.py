@@ -21,6 +21,9 @@ def test_v1_linear_spring_impact(m1, m2, v, k, rel, kernel):
     t_sep = [e["t_s"] for e in s["events"] if e["kind"] == "separation"]
     assert len(t_contact) == 1 and len(t_sep) == 1
     assert rel(t_sep[0] - t_contact[0], math.pi * math.sqrt(mu(m1, m2) / k)) < 1e-3
+    # the peak is at the stroke-rate reversal, a quarter period after contact, at the stroke v / omega
+    assert rel(c["t_max_compression_s"] - t_contact[0], 0.5 * math.pi * math.sqrt(mu(m1, m2) / k)) < 1e-3
+    assert rel(c["max_gear_travel_m"], v * math.sqrt(mu(m1, m2) / k)) < 1e-3
     vf = s["final_speeds_mps"]
     assert rel(vf[1] - vf[0], -v) < 1e-3  # rebound with the same relative speed
 

@@ -103,6 +103,9 @@ MUTATIONS = (
         Edit("consists/kernel/rhs.py", "i = buff_inst[j] if s > 0 else draft_inst[j]\n    if i < 0:\n        return 0.0, d",
              "i = buff_inst[j]\n    if i < 0:\n        return 0.0, d"),
     ), ("tests/engine/test_peak_samples.py", "tests/engine/test_verification.py")),
+    Mutation("flip_peak_time_at_step_start", "a flip's peak is dated at the start of its step", (
+        Edit("consists/integrator.py", "        t = t0 + th * h\n        up_c, up_t", "        t = t0 + 0.0 * th * h\n        up_c, up_t"),
+    ), ("tests/engine/test_peak_samples.py", "tests/engine/test_verification.py")),
     Mutation("solid_release_while_compressing", "a solid theoretical friction gear released while compressing", (
         Edit("buffers/friction_theoretical.py", "np.minimum(self.travel - u, -w - W_EPS_MPS)", "self.travel - u"),
         Edit("consists/kernel/elements.py", "g0 = min(T - u, -w - W_EPS_MPS)", "g0 = T - u"),
