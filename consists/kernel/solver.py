@@ -181,12 +181,12 @@ def forces_at(y0, K, h, thetas, J, n, P, D, PD):
     scratch = np.empty(4)
     gbuf = np.empty(64)
     c = np.empty(7)
+    yv = np.empty(4)  # positions and speeds of the two bodies
     for q in range(nj):
         th = thetas[q]
         for s in range(7):
             c[s] = h * (PD[s, 0] * th + PD[s, 1] * th**2 + PD[s, 2] * th**3 + PD[s, 3] * th**4)
         j = J[q]
-        yv = np.empty(4)
         for r, row in enumerate((front[j], rear[j], n + front[j], n + rear[j])):
             acc = y0[row]
             for s in range(7):
