@@ -30,7 +30,10 @@ others with a default a model overrides when it needs to (``is_rate_independent`
 ``rest_stroke``, ``engage``, ...). Nothing outside this list is looked up on an element.
 
 Adding a model is adding one file with a subclass to ``buffers/`` or ``crash/``: the one registry
-(``consists/registry.py``) finds it there by its ``model`` name.
+(``consists/registry.py``) finds it there by its ``model`` name. Its force and guards are written once,
+as a compiled function of one instance in that file, which the family's ``force`` and ``guards`` run over
+its instances (:class:`buffers.jit.KernelFamily`) and the compiled train kernel calls directly
+(docs/architecture.md, "One implementation of a model's force and guards").
 """
 from __future__ import annotations
 

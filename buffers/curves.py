@@ -8,12 +8,17 @@
   formulation, docs/physics.md §3.3).
 * :func:`with_ramp` — a preloaded curve reached over a steep initial ramp, so that closing the slack
   onto a preloaded gear gives a continuous force (like ``spring.py``).
+* :func:`table`, :func:`interp`, :func:`smooth` — compiled, one value at a time, for the models'
+  kernels: a curve of a :class:`~buffers.jit.FlatTables` continued with its end segments (as
+  :class:`Tables`), ``np.interp`` (constant beyond the ends), and :func:`smoothstep`.
 """
 from __future__ import annotations
 
 from typing import Sequence
 
 import numpy as np
+
+from .jit import njit
 
 
 def check_strokes(x: Sequence[float], what: str = "stroke") -> list[float]:
@@ -91,6 +96,37 @@ def smoothstep(s):
     return s * s * (3.0 - 2.0 * s)
 
 
+@njit(cache=True, inline="always")
+def table(tx, ty, start, length, u):
+    """One curve of a ``FlatTables`` at ``u``, continued with its first/last segment (:class:`Tables`)."""
+    last = length - 2
+    k = 0
+    while k < last and tx[start + k + 1] <= u:
+        k += 1
+    return ty[start + k] + ty[start + length + k] * (u - tx[start + k])
+
+
+@njit(cache=True)
+def interp(tx, ty, start, length, u):
+    """``np.interp`` on one curve of a ``FlatTables``: linear inside, constant beyond the end points."""
+    if u <= tx[start]:
+        return ty[start]
+    last = start + length - 1
+    if u >= tx[last]:
+        return ty[last]
+    k = start
+    while tx[k + 1] <= u:
+        k += 1
+    return ty[k] + (u - tx[k]) * (ty[k + 1] - ty[k]) / (tx[k + 1] - tx[k])
+
+
+@njit(cache=True, inline="always")
+def smooth(s):
+    """:func:`smoothstep` of one value."""
+    s = min(max(s, 0.0), 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
 class Tables:
     """N piecewise-linear curves padded to a common length.
 
@@ -119,6 +155,11 @@ class Tables:
         # comparison against every row
         self.uniform = n > 0 and bool(np.all(self.x == self.x[0]) and np.all(self.y == self.y[0]))
         self._x0 = self.x[0, 1:].copy() if n else None
+
+    def flat(self, i: int, tabs) -> tuple[int, int]:
+        """Add curve ``i`` to a ``FlatTables`` (its points and slopes, the same numbers); ``(start, length)``."""
+        m = self.last[i] + 2
+        return tabs.add(self.x[i, :m], self.y[i, :m], self.slope[i, : m - 1])
 
     def _seg(self, u, rows):
         if self.uniform:

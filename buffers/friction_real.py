@@ -27,9 +27,115 @@ import numpy as np
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from .base import NEVER, Element, ElementParams, Num, typical
-from .curves import Tables, check_forces, check_strokes, extend_to, interp_table, max_slope, smoothstep, with_ramp
+from .curves import (Tables, check_forces, check_strokes, extend_to, interp_table, max_slope, smooth, smoothstep,
+                     table, with_ramp)
+from .jit import KernelFamily, njit
 
 LOADING, UNLOADING, TRANSITION, SOLID, BLEND = 0, 1, 2, 3, 4
+FRICTION_REAL = 1  # its kind code in a parameter block (consists.kernel)
+
+
+@njit(cache=True, inline="always")
+def friction_real(pf, i, o, z, zo, u, w, tx, ty, g, go, active):
+    """Force of instance ``i`` (its block ``pf[i, o:]``, :meth:`FrictionReal.block`; its state
+    ``z[i, zo:]``), before the connection's ``max(., 0)``, and, if ``active``, its 3 guards into
+    ``g[go:go+3]`` (else ``NEVER``): 0 the stroke reversal (loading/unloading) or the return onto the
+    loading curve (transition), 1 bottoming (loading) or the return onto the unloading curve
+    (transition), 2 bottoming from the transition."""
+    T, K, ks = pf[i, o + 1], pf[i, o + 2], pf[i, o + 3]
+    blend = pf[i, o + 4] > 0
+    vl, vu, c, gain, vref = pf[i, o + 5], pf[i, o + 6], pf[i, o + 7], pf[i, o + 8], pf[i, o + 9]
+    m = z[i, zo]
+    ue = min(max(u, 0.0), T)
+    fl = table(tx, ty, int(pf[i, o + 10]), int(pf[i, o + 11]), ue)
+    fu = table(tx, ty, int(pf[i, o + 12]), int(pf[i, o + 13]), ue)
+    beyond = max(u - T, 0.0)
+    if m == LOADING:
+        fq = fl
+    elif m == UNLOADING:
+        fq = fu
+    elif m == TRANSITION:
+        fq = z[i, zo + 2] + K * (u - z[i, zo + 1])
+    elif m == SOLID and not blend:  # locked at the travel, elastic on both sides (k_solid beyond, K below)
+        fq = z[i, zo + 3] + ks * beyond + K * min(u - T, 0.0)
+    elif blend:
+        fq = fu + (fl - fu) * smooth((w + vu) / (vl + vu)) + ks * beyond
+    else:
+        fq = fl
+    wp = max(w, 0.0)
+    f = fq + (c * w + gain * (fl - fu) * wp / (wp + vref))
+    g0 = g1 = g2 = NEVER
+    if active:
+        Kw = K * w
+        over = u - T
+        if m == LOADING:
+            g0, g1 = -Kw, over
+        elif m == UNLOADING:
+            g0 = Kw
+        elif m == TRANSITION:
+            g0, g1, g2 = min(fq - fl, Kw), min(fu - fq, -Kw), over
+        elif m == SOLID:
+            g0 = -over if blend else min(fu - fq, -Kw)
+        elif m == BLEND:
+            g1 = over
+    g[go], g[go + 1], g[go + 2] = g0, g1, g2
+    return f
+
+
+REVERSAL, BOTTOMING, ON_LOADING, ON_UNLOADING, SOLID_RELEASED = 1, 2, 3, 4, 5  # event codes of the reset
+EVENT_KINDS = {REVERSAL: "reversal", BOTTOMING: "bottoming", ON_LOADING: "on_loading",
+               ON_UNLOADING: "on_unloading", SOLID_RELEASED: "solid_released"}
+
+
+@njit(cache=True, inline="always")
+def friction_real_reset(pf, i, o, z, zo, k, u, tx, ty):
+    """The mode switch of instance ``i`` after its guard ``k`` fired at stroke ``u`` (edits ``z[i, zo:]``);
+    returns the event's code (:data:`EVENT_KINDS`), 0 for a guard that cannot fire in this mode."""
+    T, K = pf[i, o + 1], pf[i, o + 2]
+    m = z[i, zo]
+    if pf[i, o + 4] > 0:  # velocity blend: bottoming and its release only
+        if m == BLEND:
+            z[i, zo] = SOLID
+            return BOTTOMING
+        z[i, zo] = BLEND
+        return SOLID_RELEASED
+    if (m == LOADING or m == UNLOADING) and k == 0:  # stroke reversal: onto the locked line from here
+        z[i, zo + 1] = u
+        if m == LOADING:
+            z[i, zo + 2] = table(tx, ty, int(pf[i, o + 10]), int(pf[i, o + 11]), u)
+        else:
+            z[i, zo + 2] = table(tx, ty, int(pf[i, o + 12]), int(pf[i, o + 13]), u)
+        z[i, zo] = TRANSITION
+        return REVERSAL
+    if m == LOADING and k == 1:
+        z[i, zo + 3] = table(tx, ty, int(pf[i, o + 10]), int(pf[i, o + 11]), T)
+        z[i, zo] = SOLID
+        return BOTTOMING
+    if m == TRANSITION:
+        if k == 2:
+            z[i, zo + 3] = z[i, zo + 2] + K * (T - z[i, zo + 1])
+            z[i, zo] = SOLID
+            return BOTTOMING
+        z[i, zo] = LOADING if k == 0 else UNLOADING
+        return ON_LOADING if k == 0 else ON_UNLOADING
+    if m == SOLID:  # unloaded from the travel down to F_U: friction slides again
+        z[i, zo] = UNLOADING
+        return SOLID_RELEASED
+    return 0
+
+
+@njit(cache=True)
+def _reset(pf, i, z, k, u, tx, ty):
+    return friction_real_reset(pf, i, 0, z, 0, k, u, tx, ty)
+
+
+@njit(cache=True)
+def _instances(u, w, f, z, pf, tx, ty):
+    F = np.empty(u.size)
+    G = np.empty((u.size, 3))
+    for i in range(u.size):
+        F[i] = friction_real(pf, i, 0, z, 0, u[i], w[i], tx, ty, G[i], 0, True)
+    return F, G
 
 
 class FrictionRealParams(ElementParams):
@@ -114,7 +220,7 @@ class FrictionRealParams(ElementParams):
         return (xl, fl), (xu, fu)
 
 
-class FrictionReal(Element):
+class FrictionReal(KernelFamily, Element):
     model = "friction_real"
     Params = FrictionRealParams
     mode_names = {LOADING: "loading", UNLOADING: "unloading", TRANSITION: "transition", SOLID: "solid", BLEND: "blend"}
@@ -154,88 +260,26 @@ class FrictionReal(Element):
         self.vref = self.col("friction_rate_speed_mps")
         self.any_rate = bool(np.any(self.c > 0) or np.any(self.gain > 0))
         self.fL_T = self.FL(self.T)
-        self._last_quasi = None  # (u, w, quasi-static forces) of the last force call, for its guards
 
     def initial_state(self):
         z = np.zeros((self.n, self.n_state))
         z[:, 0] = np.where(self.blend, BLEND, LOADING)
         return z
 
-    # --- the quasi-static (rate-free) part ----------------------------------------------------
-    def _quasi(self, u, w, z):
-        """Rate-free force, and the two curves at the stroke (held at the travel beyond it)."""
-        m = z[:, 0]
-        ue = np.minimum(np.maximum(u, 0.0), self.T)
-        fl, fu = self.FL(ue), self.FU(ue)
-        beyond = np.maximum(u - self.T, 0.0)
-        if self.any_blend:
-            fq = fu + (fl - fu) * smoothstep((w + self.vu) / (self.vl + self.vu)) + self.ks * beyond
-        else:
-            fq = fl
-        fq = np.where(m == LOADING, fl, fq)
-        fq = np.where(m == UNLOADING, fu, fq)
-        fq = np.where(m == TRANSITION, z[:, 2] + self.K * (u - z[:, 1]), fq)
-        # solid: locked at the travel, elastic on both sides of it (k_solid beyond, k_lock below)
-        fq = np.where((m == SOLID) & ~self.blend, z[:, 3] + self.ks * beyond + self.K * np.minimum(u - self.T, 0.0), fq)
-        return fq, fl, fu
+    def block(self, i: int, tabs) -> list[float]:
+        """Kernel parameters of instance ``i``: kind, ``T, K_lock, k_solid, blend, v_l, v_u, c, gain,
+        v_ref``, then the loading and unloading curves' ``(start, length)`` in ``tabs``."""
+        return [float(FRICTION_REAL), self.T[i], self.K[i], self.ks[i], float(self.blend[i]), self.vl[i], self.vu[i], self.c[i],
+                self.gain[i], self.vref[i], *self.FL.flat(i, tabs), *self.FU.flat(i, tabs)]
 
-    def _rate(self, u, w, fl, fu):
-        if not self.any_rate:
-            return 0.0
-        wp = np.maximum(w, 0.0)
-        return self.c * w + self.gain * (fl - fu) * wp / (wp + self.vref)
-
-    def force(self, u, w, z):
-        fq, fl, fu = self._quasi(u, w, z)
-        self._last_quasi = (u, w, (fq, fl, fu))  # guards of the same evaluation reuse it
-        return fq + self._rate(u, w, fl, fu)
-
-    def guards(self, u, w, f, z):
-        m = z[:, 0]
-        last = self._last_quasi
-        # the same arrays as the force call of this evaluation (z changes only in reset, after guards)
-        fq, fl, fu = last[2] if last is not None and last[0] is u and last[1] is w else self._quasi(u, w, z)
-        Kw = self.K * w
-        over = u - self.T
-        g0 = np.select(
-            [m == LOADING, m == UNLOADING, m == TRANSITION, m == SOLID],
-            [-Kw, Kw, np.minimum(fq - fl, Kw), np.where(self.blend, -over, np.minimum(fu - fq, -Kw))],
-            NEVER,
-        )
-        g1 = np.select([m == LOADING, m == TRANSITION, m == BLEND], [over, np.minimum(fu - fq, -Kw), over], NEVER)
-        g2 = np.where(m == TRANSITION, over, NEVER)
-        return np.stack([g0, g1, g2], axis=1)
+    _instances = staticmethod(_instances)
 
     def reset(self, i, k, u, w, f, z):
-        m = z[i, 0]
-        r = np.array([i])
-        ua = np.array([u])
-        if self.blend[i]:
-            if m == BLEND:
-                z[i, 0] = SOLID
-                return "bottoming"
-            z[i, 0] = BLEND
-            return "solid_released"
-        if m in (LOADING, UNLOADING) and k == 0:  # stroke reversal: onto the locked line
-            z[i, 1] = u
-            z[i, 2] = (self.FL if m == LOADING else self.FU)(ua, r)[0]
-            z[i, 0] = TRANSITION
-            return "reversal"
-        if m == LOADING and k == 1:
-            z[i, 3] = self.fL_T[i]
-            z[i, 0] = SOLID
-            return "bottoming"
-        if m == TRANSITION:
-            if k == 2:
-                z[i, 3] = z[i, 2] + self.K[i] * (self.T[i] - z[i, 1])
-                z[i, 0] = SOLID
-                return "bottoming"
-            z[i, 0] = LOADING if k == 0 else UNLOADING
-            return "on_loading" if k == 0 else "on_unloading"
-        if m == SOLID:  # unloaded from the travel down to F_U: friction slides again
-            z[i, 0] = UNLOADING
-            return "solid_released"
-        raise RuntimeError(f"friction_real: no transition for mode {m} guard {k}")
+        pf, tx, ty = self.kernel_arrays()
+        code = _reset(pf, int(i), z, int(k), float(u), tx, ty)
+        if code == 0:
+            raise RuntimeError(f"friction_real: no transition for mode {z[i, 0]} guard {k}")
+        return EVENT_KINDS[code]
 
     def locked_stiffness_N_per_m(self):
         return self.K.copy()

@@ -11,11 +11,65 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from .base import NEVER, Element, ElementParams, Num, NumOrInf, typical
+from .jit import KernelFamily, njit
 
 LOADING, UNLOADING, LOCKED, SOLID = 0, 1, 2, 3
 # Stroke-rate dead band of the reversal guards: a gear that has just unlocked starts at w = 0, and
 # round-off (~1e-15 m/s) must not lock it again at once (lock/unlock ping-pong under a steady load).
 W_EPS_MPS = 1e-9
+
+
+@njit(cache=True, inline="always")
+def friction_theoretical(i, u, w, z, pf, g, go, active):
+    """Force of instance ``i`` (parameters :meth:`FrictionTheoretical.block`: ``kL, kU, travel, k_solid,
+    force at the travel``) and, if ``active``, its 2 guards into ``g[go:go+2]``: 0 the reversal (or,
+    solid, back below the travel while unloading), 1 bottoming. A locked gear's guards need its
+    constraint force: :func:`locked_guards`."""
+    kL, kU, T, ks, f_bottom = pf[i, 0], pf[i, 1], pf[i, 2], pf[i, 3], pf[i, 4]
+    m = z[i, 0]
+    g0 = g1 = NEVER
+    if m == SOLID:
+        f = f_bottom + ks * max(u - T, 0.0)
+        # released when back below the travel *and* unloading (a stroke that only grazes below the
+        # travel while still compressing stays solid: releasing it would need a lock at once, at a
+        # non-zero stroke rate)
+        g0 = min(T - u, -w - W_EPS_MPS)
+    else:
+        f = (kU if m == UNLOADING else kL) * u
+        if m == LOADING:
+            g0, g1 = -w - W_EPS_MPS, u - T
+        else:
+            g0 = w - W_EPS_MPS
+    if active:
+        g[go], g[go + 1] = g0, g1
+    else:
+        g[go], g[go + 1] = NEVER, NEVER
+    return f
+
+
+@njit(cache=True, inline="always")
+def bounds(i, u, pf):
+    """Admissible force interval of a locked gear: between the unloading and the loading line."""
+    return pf[i, 1] * u, pf[i, 0] * min(u, pf[i, 2])
+
+
+@njit(cache=True, inline="always")
+def locked_guards(i, u, f, pf, g, go):
+    """The guards of a locked gear carrying the constraint force ``f``: 0 it reaches the loading line
+    (unlocks loading), 1 the unloading line."""
+    lo, hi = bounds(i, u, pf)
+    g[go], g[go + 1] = f - hi, lo - f
+
+
+@njit(cache=True)
+def _instances(u, w, f, z, pf, tx, ty):
+    F = np.empty(u.size)
+    G = np.empty((u.size, 2))
+    for i in range(u.size):
+        F[i] = friction_theoretical(i, u[i], w[i], z, pf, G[i], 0, True)
+        if z[i, 0] == LOCKED:
+            locked_guards(i, u[i], f[i], pf, G[i], 0)
+    return F, G
 
 
 class FrictionTheoreticalParams(ElementParams):
@@ -41,7 +95,7 @@ class FrictionTheoreticalParams(ElementParams):
         return self.kU_N_per_m if self.kU_N_per_m is not None else self.kL_N_per_m * (1 - self.eta)
 
 
-class FrictionTheoretical(Element):
+class FrictionTheoretical(KernelFamily, Element):
     model = "friction_theoretical"
     Params = FrictionTheoreticalParams
     mode_names = {LOADING: "loading", UNLOADING: "unloading", LOCKED: "locked", SOLID: "solid"}
@@ -67,30 +121,16 @@ class FrictionTheoretical(Element):
     def locked_stiffness_N_per_m(self):
         return np.full(self.n, np.inf)  # locks rigidly
 
-    def force(self, u, w, z):
-        m = z[:, 0]
-        k = np.where(m == UNLOADING, self.kU, self.kL)
-        return np.where(m == SOLID, self.f_bottom + self.ks * np.maximum(u - self.travel, 0.0), k * u)
+    def block(self, i: int, tabs=None) -> list[float]:
+        return [self.kL[i], self.kU[i], self.travel[i], self.ks[i], self.f_bottom[i]]
+
+    _instances = staticmethod(_instances)
 
     def rigid(self, z):
         return z[:, 0] == LOCKED
 
     def bounds(self, u, z):
         return self.kU * u, self.kL * np.minimum(u, self.travel)
-
-    def guards(self, u, w, f, z):
-        m = z[:, 0]
-        lo, hi = self.bounds(u, z)
-        locked = m == LOCKED
-        g0 = np.where(m == LOADING, -w, w) - W_EPS_MPS  # reversal, with a round-off dead band
-        g0 = np.where(locked, f - hi, g0)
-        # solid: released when back below the travel *and* unloading (a stroke that only grazes below
-        # the travel while still compressing stays solid: releasing it would need a lock at once,
-        # at a non-zero stroke rate)
-        g0 = np.where(m == SOLID, np.minimum(self.travel - u, -w - W_EPS_MPS), g0)
-        g1 = np.where(m == LOADING, u - self.travel, NEVER)
-        g1 = np.where(locked, lo - f, g1)
-        return np.stack([g0, g1], axis=1)
 
     def reset(self, i, k, u, w, f, z):
         m = z[i, 0]

@@ -20,9 +20,47 @@ import numpy as np
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from .base import Element, ElementParams, SolidStopModes, Num, typical
-from .curves import Tables, check_strokes
+from .curves import Tables, check_strokes, table
+from .jit import KernelFamily, njit
 
 ACTIVE, SOLID = 0, 1
+HYDRAULIC = 17  # its kind code in a parameter block (consists.kernel)
+
+
+@njit(cache=True, inline="always")
+def hydraulic_force(pf, i, o, z, zo, u, w, tx, ty):
+    """Force of instance ``i`` (block ``pf[i, o:]``, :meth:`Hydraulic.block`): the spring (its preload
+    ramp, linear or polytropic gas) plus the orifice ``q / A_o(u)^2 w^2`` on compression, solid beyond
+    the travel."""
+    T, ks, f0, k, gas, L, n, q, u_pre = (pf[i, o + 1], pf[i, o + 2], pf[i, o + 3], pf[i, o + 4], pf[i, o + 5],
+                                         pf[i, o + 6], pf[i, o + 7], pf[i, o + 8], pf[i, o + 9])
+    ue = max(min(u, T), 0.0)
+    if ue < u_pre:
+        f_el = ks * ue
+    elif gas > 0:
+        f_el = f0 * (L / max(L - ue, 1e-9 * L)) ** n
+    else:
+        f_el = f0 + k * ue
+    # the orifice area is held at its last table value beyond the metering table
+    ao = table(tx, ty, int(pf[i, o + 10]), int(pf[i, o + 11]), min(ue, pf[i, o + 12]))
+    wp = max(w, 0.0)
+    return f_el + q / ao**2 * wp * wp + ks * max(u - T, 0.0)
+
+
+@njit(cache=True, inline="always")
+def hydraulic_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty):
+    """Its guard into ``g[go]``: bottoming at the travel, or back below it when solid."""
+    g[go] = pf[i, o + 1] - u if z[i, zo] == SOLID else u - pf[i, o + 1]
+
+
+@njit(cache=True)
+def _instances(u, w, f, z, pf, tx, ty):
+    F = np.empty(u.size)
+    G = np.empty((u.size, 1))
+    for i in range(u.size):
+        F[i] = hydraulic_force(pf, i, 0, z, 0, u[i], w[i], tx, ty)
+        hydraulic_guards(pf, i, 0, z, 0, u[i], w[i], f[i], G[i], 0, tx, ty)
+    return F, G
 
 
 class HydraulicParams(ElementParams):
@@ -83,7 +121,7 @@ class HydraulicParams(ElementParams):
         return self
 
 
-class Hydraulic(SolidStopModes, Element):
+class Hydraulic(KernelFamily, SolidStopModes, Element):
     model = "hydraulic"
     Params = HydraulicParams
     mode_names = {ACTIVE: "active", SOLID: "solid"}
@@ -130,6 +168,7 @@ class Hydraulic(SolidStopModes, Element):
             up = np.where(self.f0 > 0, self._spring(up) / self.ks, 0.0)
         self.u_pre = up
         self.e_pre = 0.5 * self.ks * up**2 - self._spring_energy(up)
+        self.f_T = self.force(self.T, 0.0, self.initial_state())  # the elastic force at the travel
 
     def _spring(self, u):
         """Return spring force without the ramp."""
@@ -145,25 +184,19 @@ class Hydraulic(SolidStopModes, Element):
         e_gas = np.where(iso, self.f0 * self.L * np.log(r), self.f0 * self.L / pn * (r ** (n - 1.0) - 1.0))
         return np.where(self.gas, e_gas, self.f0 * u + 0.5 * self.k * u**2)
 
-    def _elastic(self, u):
-        u = np.maximum(u, 0.0)
-        return np.where(u < self.u_pre, self.ks * u, self._spring(u))
-
     def _elastic_energy(self, u):
         u = np.maximum(u, 0.0)
         return np.where(u < self.u_pre, 0.5 * self.ks * u**2, self._spring_energy(u) + self.e_pre)
 
-    def orifice_c(self, u):
-        """``c(u)``: the orifice area is held at its last table value beyond the metering table."""
-        x = self.Ao.x
-        uc = np.clip(u, 0.0, x[np.arange(self.n), self.Ao.last + 1])
-        return self.q / self.Ao(uc) ** 2
+    def block(self, i: int, tabs) -> list[float]:
+        """Kernel parameters of instance ``i``: kind, ``T, k_solid, F0, k``, gas spring, ``L, n, q``, end
+        of the preload ramp, the orifice-area table ``(start, length)`` and its last stroke."""
+        start, n = self.Ao.flat(i, tabs)
+        return [float(HYDRAULIC), self.T[i], self.ks[i], self.f0[i], self.k[i], float(self.gas[i]), self.L[i],
+                self.nexp[i], self.q[i], self.u_pre[i], float(start), float(n), float(self.Ao.x[i, self.Ao.last[i] + 1])]
 
-    def force(self, u, w, z):
-        ue = np.minimum(u, self.T)
-        wp = np.maximum(w, 0.0)
-        return self._elastic(ue) + self.orifice_c(ue) * wp * wp + self.ks * np.maximum(u - self.T, 0.0)
+    _instances = staticmethod(_instances)
 
     def stored(self, u, z):
         beyond = np.maximum(u - self.T, 0.0)
-        return self._elastic_energy(np.minimum(u, self.T)) + (self._elastic(self.T) + 0.5 * self.ks * beyond) * beyond
+        return self._elastic_energy(np.minimum(u, self.T)) + (self.f_T + 0.5 * self.ks * beyond) * beyond

@@ -20,9 +20,52 @@ import numpy as np
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from .base import Element, ElementParams, SolidStopModes, Num, typical
-from .curves import Tables, check_forces, check_strokes, smoothstep
+from .curves import Tables, check_forces, check_strokes, smooth, table
+from .jit import KernelFamily, njit
 
 ACTIVE, SOLID = 0, 1
+RUBBER = 16  # its kind code in a parameter block (consists.kernel)
+
+
+@njit(cache=True, inline="always")
+def _loading(pf, i, o, u, tx, ty):
+    """The loading curve ``F_L(u)``: polynomial, power law or table (``pf[i, o + 1]`` 0, 1, 2)."""
+    u = max(u, 0.0)
+    kind = pf[i, o + 1]
+    if kind == 0:
+        f = 0.0
+        for q in range(int(pf[i, o + 12])):
+            f += pf[i, o + 13 + q] * u ** (q + 1)
+        return f
+    if kind == 1:
+        return pf[i, o + 7] * (u / pf[i, o + 8]) ** pf[i, o + 9]
+    return table(tx, ty, int(pf[i, o + 10]), int(pf[i, o + 11]), u)
+
+
+@njit(cache=True, inline="always")
+def rubber_force(pf, i, o, z, zo, u, w, tx, ty):
+    """Force of instance ``i`` (block ``pf[i, o:]``, :meth:`Rubber.block`): ``F_L`` scaled by the
+    rate-blended hysteresis factor and the damping term, solid beyond the travel."""
+    T, ks, psi, vt, lam = pf[i, o + 2], pf[i, o + 3], pf[i, o + 4], pf[i, o + 5], pf[i, o + 6]
+    beta = smooth((w + vt) / (2 * vt))
+    fl = _loading(pf, i, o, min(u, T), tx, ty)
+    return fl * (1 - psi * (1 - beta) + lam * w) + ks * max(u - T, 0.0)
+
+
+@njit(cache=True, inline="always")
+def rubber_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty):
+    """Its guard into ``g[go]``: bottoming at the travel, or back below it when solid."""
+    g[go] = pf[i, o + 2] - u if z[i, zo] == SOLID else u - pf[i, o + 2]
+
+
+@njit(cache=True)
+def _instances(u, w, f, z, pf, tx, ty):
+    F = np.empty(u.size)
+    G = np.empty((u.size, 1))
+    for i in range(u.size):
+        F[i] = rubber_force(pf, i, 0, z, 0, u[i], w[i], tx, ty)
+        rubber_guards(pf, i, 0, z, 0, u[i], w[i], f[i], G[i], 0, tx, ty)
+    return F, G
 
 
 class RubberParams(ElementParams):
@@ -88,7 +131,7 @@ class RubberParams(ElementParams):
         return self
 
 
-class Rubber(SolidStopModes, Element):
+class Rubber(KernelFamily, SolidStopModes, Element):
     model = "rubber"
     Params = RubberParams
     mode_names = {ACTIVE: "active", SOLID: "solid"}
@@ -127,14 +170,18 @@ class Rubber(SolidStopModes, Element):
         self.pn = np.array([p.power_exponent or 1.0 for p in P])
         self.tab = Tables([np.array(p.loading_stroke_m or [0.0, 1.0]) for p in P],
                           [np.array(p.loading_force_N or [0.0, 0.0]) for p in P])
-        self.f0_T = (1 - 0.5 * self.psi) * self._loading(self.T)
+        self.f0_T = self.force(self.T, 0.0, self.initial_state())  # (1 - psi/2) F_L(T), the zero-rate force
 
-    def _loading(self, u):
-        u = np.maximum(u, 0.0)
-        i = np.arange(1, self.a.shape[1] + 1)
-        poly = np.sum(self.a * u[:, None] ** i, axis=1)
-        power = self.pf * (u / self.pu) ** self.pn
-        return np.select([self.kind == 0, self.kind == 1], [poly, power], self.tab(u))
+    def block(self, i: int, tabs) -> list[float]:
+        """Kernel parameters of instance ``i``: kind, curve form (0 polynomial, 1 power, 2 table),
+        ``T, k_solid, psi, v_t, lambda``, power law ``F_ref, u_ref, n``, table ``(start, length)``,
+        polynomial degree and coefficients."""
+        start, n = self.tab.flat(i, tabs)
+        return [float(RUBBER), float(self.kind[i]), self.T[i], self.ks[i], self.psi[i], self.vt[i], self.lam[i],
+                self.pf[i], self.pu[i], self.pn[i], float(start), float(n), float(self.a.shape[1]),
+                *[float(a) for a in self.a[i]]]
+
+    _instances = staticmethod(_instances)
 
     def _loading_energy(self, u):
         u = np.maximum(u, 0.0)
@@ -142,12 +189,6 @@ class Rubber(SolidStopModes, Element):
         poly = np.sum(self.a * u[:, None] ** (i + 1) / (i + 1), axis=1)
         power = self.pf * self.pu / (self.pn + 1) * (u / self.pu) ** (self.pn + 1)
         return np.select([self.kind == 0, self.kind == 1], [poly, power], self.tab.energy(u))
-
-    def force(self, u, w, z):
-        ue = np.minimum(u, self.T)
-        beta = smoothstep((w + self.vt) / (2 * self.vt))
-        fl = self._loading(ue)
-        return fl * (1 - self.psi * (1 - beta) + self.lam * w) + self.ks * np.maximum(u - self.T, 0.0)
 
     def stored(self, u, z):
         beyond = np.maximum(u - self.T, 0.0)

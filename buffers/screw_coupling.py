@@ -16,10 +16,35 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from .base import NEVER, Element, ElementParams, Num, NumOrInf, typical
-from .curves import Tables
+from .base import Element, ElementParams, Num, NumOrInf, typical
+from .curves import Tables, table
+from .jit import KernelFamily, njit
 
 ELASTIC, OVERLOAD = 0, 1
+SCREW_COUPLING = 15  # its kind code in a parameter block (consists.kernel)
+
+
+@njit(cache=True, inline="always")
+def screw_force(pf, i, o, z, zo, u, w, tx, ty):
+    """Force of instance ``i`` (block ``pf[i, o:]``, :meth:`ScrewCoupling.block`): its elastic curve."""
+    return table(tx, ty, int(pf[i, o + 1]), int(pf[i, o + 2]), max(u, 0.0))
+
+
+@njit(cache=True, inline="always")
+def screw_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty):
+    """Its guard into ``g[go]``: the elastic force reaches the breaking load (or falls back below it)."""
+    fe = screw_force(pf, i, o, z, zo, u, w, tx, ty)
+    g[go] = pf[i, o + 3] - fe if z[i, zo] == OVERLOAD else fe - pf[i, o + 3]
+
+
+@njit(cache=True)
+def _instances(u, w, f, z, pf, tx, ty):
+    F = np.empty(u.size)
+    G = np.empty((u.size, 1))
+    for i in range(u.size):
+        F[i] = screw_force(pf, i, 0, z, 0, u[i], w[i], tx, ty)
+        screw_guards(pf, i, 0, z, 0, u[i], w[i], f[i], G[i], 0, tx, ty)
+    return F, G
 
 
 class ScrewCouplingParams(ElementParams):
@@ -41,7 +66,7 @@ class ScrewCouplingParams(ElementParams):
         return np.array(x), np.array(f)
 
 
-class ScrewCoupling(Element):
+class ScrewCoupling(KernelFamily, Element):
     model = "screw_coupling"
     Params = ScrewCouplingParams
     mode_names = {ELASTIC: "elastic", OVERLOAD: "overload"}
@@ -62,13 +87,12 @@ class ScrewCoupling(Element):
         self.F = Tables([c[0] for c in cur], [c[1] for c in cur])
         self.fb = np.minimum(self.col("breaking_load_N"), 1e15)
 
-    def force(self, u, w, z):
-        return self.F(np.maximum(u, 0.0))
+    def block(self, i: int, tabs) -> list[float]:
+        """Kernel parameters of instance ``i``: kind, its curve's ``(start, length)``, the breaking load."""
+        start, n = self.F.flat(i, tabs)
+        return [float(SCREW_COUPLING), float(start), float(n), self.fb[i]]
 
-    def guards(self, u, w, f, z):
-        fe = self.F(np.maximum(u, 0.0))
-        over = z[:, 0] == OVERLOAD
-        return np.where(over, self.fb - fe, fe - self.fb)[:, None]
+    _instances = staticmethod(_instances)
 
     def reset(self, i, k, u, w, f, z):
         if z[i, 0] == OVERLOAD:

@@ -10,9 +10,41 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from .base import Element, ElementParams, SolidStopModes, Num, NumOrInf, typical
+from .base import NEVER, Element, ElementParams, SolidStopModes, Num, NumOrInf, typical
+from .jit import KernelFamily, njit
 
 ELASTIC, SOLID = 0, 1
+SPRING = 2  # its kind code in a parameter block (consists.kernel)
+
+
+@njit(cache=True, inline="always")
+def spring(pf, i, o, z, zo, u, w, g, go, active):
+    """``F = F0 + k u`` with its preload ramp and solid stop, clamped at 0; its guard (bottoming, or
+    back below the travel when solid) into ``g[go]``. Parameters in the block ``pf[i, o:o+8]``
+    (:meth:`Spring.block`), mode in ``z[i, zo]``."""
+    k, f0, c, T = pf[i, o + 1], pf[i, o + 2], pf[i, o + 3], pf[i, o + 4]
+    ks, u_pre, f_travel = pf[i, o + 5], pf[i, o + 6], pf[i, o + 7]
+    solid = z[i, zo] == SOLID
+    if solid:
+        f_el = f_travel + ks * max(u - T, 0.0)
+    elif u < u_pre:
+        f_el = ks * u
+    else:
+        f_el = f0 + k * u
+    if active:
+        g[go] = T - u if solid else u - T
+    else:
+        g[go] = NEVER
+    return max(f_el + c * w, 0.0)
+
+
+@njit(cache=True)
+def _instances(u, w, f, z, pf, tx, ty):
+    F = np.empty(u.size)
+    G = np.empty((u.size, 1))
+    for i in range(u.size):
+        F[i] = spring(pf, i, 0, z, 0, u[i], w[i], G[i], 0, True)
+    return F, G
 
 
 class SpringParams(ElementParams):
@@ -24,7 +56,7 @@ class SpringParams(ElementParams):
     k_solid_N_per_m: Num = Field(200e6, ge=1, le=1e11, json_schema_extra=typical(1e4, 5e9), description="stiffness once solid (coupler/carbody)")
 
 
-class Spring(SolidStopModes, Element):
+class Spring(KernelFamily, SolidStopModes, Element):
     model = "spring"
     Params = SpringParams
     mode_names = {ELASTIC: "elastic", SOLID: "solid"}
@@ -58,11 +90,13 @@ class Spring(SolidStopModes, Element):
         e = ramp + (self.f0 + self.k * up) * beyond + 0.5 * self.k * beyond**2
         return np.where(np.isfinite(u), e, np.inf)
 
-    def force(self, u, w, z):
-        solid = z[:, 0] == SOLID
-        delta = np.maximum(u - self.travel, 0.0)
-        f_el = np.where(solid, self.f_travel + self.ks * np.where(solid, delta, 0.0), self._elastic(u))
-        return np.maximum(f_el + self.c * w, 0.0)
+    def block(self, i: int, tabs=None) -> list[float]:
+        """Kernel parameters of instance ``i``: kind, ``k, F0, c, travel, k_solid``, end of the ramp, force
+        at the travel."""
+        return [float(SPRING), self.k[i], self.f0[i], self.c[i], self.travel[i], self.ks[i], self.u_pre[i],
+                self.f_travel[i]]
+
+    _instances = staticmethod(_instances)
 
     def stored(self, u, z):
         solid = z[:, 0] == SOLID

@@ -20,6 +20,7 @@ from pydantic import Field, field_validator, model_validator
 
 from drawbar.buffers.base import NEVER, Element, ElementParams, Num, typical
 from drawbar.buffers.composite import BIG
+from drawbar.buffers.jit import KernelFamily, njit
 from drawbar.buffers.spring import SpringParams
 
 from .deformation_tube import DeformationTubeParams
@@ -27,6 +28,57 @@ from .deformation_tube import DeformationTubeParams
 ELASTIC, CRUSHING, EXHAUSTED, SHEARED = 0, 1, 2, 3
 _CAP = 1e12  # N: a force level 'never reached'
 _EPS = 1e-10  # relative hysteresis of re-entry guards (no chattering at a mode boundary)
+COUPLER_STACK = 10  # its kind code in a parameter block (consists.kernel)
+
+
+@njit(cache=True, inline="always")
+def stack_force(pf, i, o, z, zo, u, w, tx, ty):
+    """Force of instance ``i`` (block ``pf[i, o:]``, :meth:`CouplerStack.block`; state ``z[i, zo:]``): the
+    exact inverse of the piecewise-linear series law from the plastic set."""
+    m = z[i, zo]
+    if m == CRUSHING:
+        return pf[i, o + 6]
+    if m == SHEARED:
+        return 0.0
+    xe = max(u - z[i, zo + 1], 0.0)
+    k = o + 18 if m == EXHAUSTED else o + 11
+    fa, fb, xa, xb, s0, s1, s2 = pf[i, k], pf[i, k + 1], pf[i, k + 2], pf[i, k + 3], pf[i, k + 4], pf[i, k + 5], pf[i, k + 6]
+    if xe <= xa:
+        return xe * s0
+    if xe <= xb:
+        return fa + (xe - xa) * s1
+    return fb + (xe - xb) * s2
+
+
+@njit(cache=True, inline="always")
+def stack_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty):
+    """Its 4 guards into ``g[go:go+4]``: 0 crush start (elastic), crush stop (crushing) or shear-off
+    (exhausted); 1 tube exhausted; 2 gear bottoming or released; 3 the pending ``gear_compress``."""
+    m = z[i, zo]
+    fgb, fp, smax, fs, has_gear, x_fp = pf[i, o + 3], pf[i, o + 6], pf[i, o + 7], pf[i, o + 8], pf[i, o + 9], pf[i, o + 10]
+    g0 = g1 = g2 = g3 = NEVER
+    if m == ELASTIC:
+        g0 = f - fp * (1 + _EPS)
+    elif m == CRUSHING:
+        g0 = -w
+        g1 = (u - x_fp) - smax
+    elif m == EXHAUSTED:
+        g0 = f - fs
+    if has_gear > 0 and m != SHEARED and fgb < _CAP:
+        g2 = fgb * (1 - _EPS) - f if z[i, zo + 2] > 0 else f - fgb * (1 + _EPS)
+    if z[i, zo + 4] > 0:
+        g3 = 1.0
+    g[go], g[go + 1], g[go + 2], g[go + 3] = g0, g1, g2, g3
+
+
+@njit(cache=True)
+def _instances(u, w, f, z, pf, tx, ty):
+    F = np.empty(u.size)
+    G = np.empty((u.size, 4))
+    for i in range(u.size):
+        F[i] = stack_force(pf, i, 0, z, 0, u[i], w[i], tx, ty)
+        stack_guards(pf, i, 0, z, 0, u[i], w[i], f[i], G[i], 0, tx, ty)
+    return F, G
 
 
 class CouplerStackParams(ElementParams):
@@ -54,7 +106,7 @@ class CouplerStackParams(ElementParams):
         return self
 
 
-class CouplerStack(Element):
+class CouplerStack(KernelFamily, Element):
     model = "coupler_stack"
     Params = CouplerStackParams
     mode_names = {ELASTIC: "elastic", CRUSHING: "tube_crushing", EXHAUSTED: "tube_exhausted", SHEARED: "sheared"}
@@ -112,15 +164,6 @@ class CouplerStack(Element):
         """Elastic stroke (beyond the plastic set) at force F."""
         return self._xg(F) + self._xt(F, exhausted)
 
-    def _F(self, xe, exhausted):
-        """Exact inverse of ``_x``: force at elastic stroke ``xe`` (monotone, two kinks)."""
-        if exhausted.any():
-            k0, k1 = self._knots
-            fa, fb, xa, xb, s0, s1, s2 = (np.where(exhausted, b, a) for a, b in zip(k0, k1))
-        else:
-            fa, fb, xa, xb, s0, s1, s2 = self._knots[0]
-        return np.where(xe <= xa, xe * s0, np.where(xe <= xb, fa + (xe - xa) * s1, fb + (xe - xb) * s2))
-
     def _p_crush(self, u):
         """Plastic set while the tube crushes at Fp."""
         return u - self._x(self.fp, np.zeros(self.n, dtype=bool))
@@ -138,20 +181,16 @@ class CouplerStack(Element):
     def rest_stroke(self, z):
         return np.where(z[:, 0] == SHEARED, BIG, z[:, 1])
 
-    def force(self, u, w, z):
-        m = z[:, 0]
-        f_el = self._F(np.maximum(u - z[:, 1], 0.0), m == EXHAUSTED)
-        return np.where(m == CRUSHING, self.fp, np.where(m == SHEARED, 0.0, f_el))
+    def block(self, i: int, tabs=None) -> list[float]:
+        """Kernel parameters of instance ``i``: kind, ``c_g, c_gs, F_gb, c_t, c_ts, F_p, s_max, F_s``,
+        has a gear, ``x(F_p)``, then the inverse law's knots ``fa, fb, xa, xb, s0, s1, s2`` for the tube
+        intact and exhausted."""
+        x_fp = self._x(self.fp, np.zeros(self.n, dtype=bool))
+        knots = [float(a[i]) for a in self._knots[0]] + [float(a[i]) for a in self._knots[1]]
+        return [float(COUPLER_STACK), self.cg[i], self.cgs[i], self.fgb[i], self.ct[i], self.cts[i], self.fp[i],
+                self.smax[i], self.fs[i], float(self.has_gear[i]), x_fp[i], *knots]
 
-    def guards(self, u, w, f, z):
-        m, flag = z[:, 0], z[:, 2]
-        g0 = np.select([m == ELASTIC, m == CRUSHING, m == EXHAUSTED],
-                       [f - self.fp * (1 + _EPS), -w, f - self.fs], NEVER)
-        g1 = np.where(m == CRUSHING, self._p_crush(u) - self.smax, NEVER)
-        g2 = np.where(self.has_gear & (m != SHEARED) & (self.fgb < _CAP),
-                      np.where(flag > 0, self.fgb * (1 - _EPS) - f, f - self.fgb * (1 + _EPS)), NEVER)
-        g3 = np.where(z[:, 4] > 0, 1.0, NEVER)
-        return np.stack([g0, g1, g2, g3], axis=1)
+    _instances = staticmethod(_instances)
 
     def reset(self, i, k, u, w, f, z):
         m = z[i, 0]

@@ -21,9 +21,48 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from drawbar.buffers.base import NEVER, Element, ElementParams, Num, typical
+from drawbar.buffers.curves import table
+from drawbar.buffers.jit import KernelFamily, njit
 
 RAMP, CRUSH, SURVIVAL, UNLOAD = 0, 1, 2, 3
 _EPS = 1e-12
+CRUMPLE_ZONE = 11  # its kind code in a parameter block (consists.kernel)
+
+
+@njit(cache=True, inline="always")
+def zone_force(pf, i, o, z, zo, u, w, tx, ty):
+    """Force of instance ``i`` (block ``pf[i, o:]``, :meth:`CrumpleZone.block`; state ``z[i, zo:]``): the
+    envelope, or the unloading line from the largest crush."""
+    s_end, ku, kus = pf[i, o + 4], pf[i, o + 5], pf[i, o + 6]
+    if z[i, zo] == UNLOAD:
+        smax = z[i, zo + 1]
+        k = kus if smax > s_end else ku
+        return max(z[i, zo + 2] - k * (smax - u), 0.0)
+    return table(tx, ty, int(pf[i, o + 1]), int(pf[i, o + 2]), max(u, 0.0))
+
+
+@njit(cache=True, inline="always")
+def zone_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty):
+    """Its 2 guards into ``g[go:go+2]``: 0 unloading starts (or reloading reaches the envelope again),
+    1 crush starts (ramp) or the survival space is reached (crushing)."""
+    m = z[i, zo]
+    g[go] = u - z[i, zo + 1] - _EPS if m == UNLOAD else -w
+    if m == RAMP:
+        g[go + 1] = u - pf[i, o + 3]
+    elif m == CRUSH:
+        g[go + 1] = u - pf[i, o + 4]
+    else:
+        g[go + 1] = NEVER
+
+
+@njit(cache=True)
+def _instances(u, w, f, z, pf, tx, ty):
+    F = np.empty(u.size)
+    G = np.empty((u.size, 2))
+    for i in range(u.size):
+        F[i] = zone_force(pf, i, 0, z, 0, u[i], w[i], tx, ty)
+        zone_guards(pf, i, 0, z, 0, u[i], w[i], f[i], G[i], 0, tx, ty)
+    return F, G
 
 
 class CrumpleZoneParams(ElementParams):
@@ -72,7 +111,7 @@ class CrumpleZoneParams(ElementParams):
         return float(max(np.max(f[1:] / s[1:]), np.max(np.diff(f) / np.diff(s))))
 
 
-class CrumpleZone(Element):
+class CrumpleZone(KernelFamily, Element):
     model = "crumple_zone"
     Params = CrumpleZoneParams
     mode_names = {RAMP: "ramp", CRUSH: "crushing", SURVIVAL: "survival_space", UNLOAD: "unloading"}
@@ -137,18 +176,13 @@ class CrumpleZone(Element):
     def _k(self, smax):
         return np.where(smax > self.s_end, self.kus, self.ku)
 
-    def force(self, u, w, z):
-        m = z[:, 0]
-        unl = np.maximum(z[:, 2] - self._k(z[:, 1]) * (z[:, 1] - u), 0.0)
-        if (m == UNLOAD).all():
-            return unl
-        return np.where(m == UNLOAD, unl, self.envelope(u))
+    def block(self, i: int, tabs) -> list[float]:
+        """Kernel parameters of instance ``i``: kind, its envelope's ``(start, length)`` in ``tabs``,
+        ``s1, s_end, k_u, k_u`` from the survival line."""
+        start, n = tabs.add(self.S[i], self.F[i], self.slope[i])
+        return [float(CRUMPLE_ZONE), float(start), float(n), self.s1[i], self.s_end[i], self.ku[i], self.kus[i]]
 
-    def guards(self, u, w, f, z):
-        m = z[:, 0]
-        g0 = np.where(m == UNLOAD, u - z[:, 1] - _EPS, -w)
-        g1 = np.select([m == RAMP, m == CRUSH], [u - self.s1, u - self.s_end], NEVER)
-        return np.stack([g0, g1], axis=1)
+    _instances = staticmethod(_instances)
 
     def reset(self, i, k, u, w, f, z):
         m = z[i, 0]

@@ -1,38 +1,28 @@
 """Compiled fast path of the engine (numba): the same train, evaluated below the interpreter.
 
-The numpy families of :mod:`buffers`, :mod:`crash` and :mod:`consists.forces` are the reference
-implementation and support everything. For a train whose every part has a compiled twin (see
-:mod:`consists.kernel.lower`), :func:`attach` lowers it into flat arrays and the integrator then calls
-compiled code for each evaluation, each Dormand-Prince step and each event location. Resets (the mode
-switches at events) stay in the reference Python code: they are rare next to evaluations, and one
-implementation of each mode machine is enough. ``tests/engine/test_kernel.py`` runs both paths.
+The reference path (:class:`consists.system.TrainSystem` over the element families) supports
+everything. For a train whose every part is lowered (see :mod:`consists.kernel.lower`), :func:`attach`
+lowers it into flat arrays and the integrator then calls compiled code for each evaluation, each
+Dormand-Prince step and each event location; the element models' force and guards are their own
+compiled functions (``buffers/jit.py``), the same on both paths. Resets (the mode switches at events)
+stay in Python: they are rare next to evaluations, and one implementation of each mode machine is
+enough. ``tests/engine/test_kernel.py`` runs both paths.
 """
 from __future__ import annotations
 
-import hashlib
-import os
-from pathlib import Path
-
 import numpy as np
 
+from drawbar.buffers.jit import cache_dir
 from drawbar.consists.system import TrainSystem
 
 MODES = ("auto", "compiled", "reference")
-_SOURCES = [*sorted(Path(__file__).parent.glob("*.py")),
-            *(Path(__file__).parents[1] / "forces" / f for f in ("common.py", "brake_pipe.py"))]
 
 
 def _import_compiled():
-    """Import the compiled modules with numba's cache in a folder named after a digest of their sources.
-
-    numba keys a cached function on its own file only, not on the functions it calls in other files nor
-    the constants it captured, so an edit of ``composites.py`` would leave a stale ``rhs.evaluate`` in
-    the cache. A folder per version of the sources avoids that. The folder is under ``NUMBA_CACHE_DIR``
-    if set, else beside this package (``__pycache__``) when writable, else ``~/.cache/drawbar``, else
-    (neither writable: a read-only install, no home) a temporary folder, with one logged line."""
-    import logging
+    """Import the compiled modules, their numba cache in the folder of this version of the sources
+    (:func:`buffers.jit.cache_dir`: a digest of every file with compiled code, since numba keys a cached
+    function on its own file only)."""
     import sys
-    import tempfile
 
     loaded = sys.modules.get(f"{__name__}.compiled"), sys.modules.get(f"{__name__}.lower")
     if all(loaded):  # imported before (the warm-up): its cache folder was chosen then
@@ -40,29 +30,8 @@ def _import_compiled():
 
     from numba.core import config
 
-    def writable(path: Path) -> bool:
-        try:
-            path.mkdir(parents=True, exist_ok=True)
-        except OSError:
-            return False
-        return os.access(path, os.W_OK | os.X_OK)
-
-    digest = hashlib.sha256(b"".join(p.read_bytes() for p in _SOURCES)).hexdigest()[:16]
-    here = Path(__file__).parent / "__pycache__"
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        base = Path(os.environ["NUMBA_CACHE_DIR"])
-    elif os.access(here if here.exists() else here.parent, os.W_OK):
-        base = here
-    else:
-        base = Path.home() / ".cache" / "drawbar"
-    if not writable(base / f"numba-{digest}"):
-        tmp = Path(tempfile.gettempdir()) / f"drawbar-numba-{os.getuid() if hasattr(os, 'getuid') else 'user'}"
-        logging.getLogger("drawbar").warning(
-            "drawbar: the numba cache folder %s is not writable; caching the compiled kernel in %s instead",
-            base, tmp)
-        base = tmp
     before = config.CACHE_DIR
-    config.CACHE_DIR = str(base / f"numba-{digest}")  # read when the jitted functions are defined
+    config.CACHE_DIR = cache_dir()  # read when the jitted functions are defined
     try:
         from . import compiled, lower
     finally:

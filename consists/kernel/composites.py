@@ -10,7 +10,7 @@ can lock (deformation tube, shear-off, theoretical friction gear) runs on the re
 
 Block layouts (offsets from the block start ``o``):
 
-* spring (2): see :func:`consists.kernel.elements.spring`;
+* spring (2): see :func:`buffers.spring.spring`;
 * coupler stack (10): ``cg, cgs, fgb, ct, cts, fp, smax, fs, has_gear, x(fp)``, then the inverse law's
   knots ``fa, fb, xa, xb, s0, s1, s2`` for the tube intact and exhausted (``crash/coupler_stack.py``);
 * crumple zone (11): envelope table start and length, ``s1, s_end, ku, kus`` (``crash/crumple_zone.py``);
@@ -32,119 +32,20 @@ from __future__ import annotations
 
 from numba import njit
 
-from .elements import NEVER, SPRING, spring, table
+from drawbar.buffers.hydraulic import HYDRAULIC, hydraulic_force, hydraulic_guards
+from drawbar.buffers.rubber import RUBBER, rubber_force, rubber_guards
+from drawbar.buffers.screw_coupling import SCREW_COUPLING, screw_force, screw_guards
+from drawbar.crash.coupler_stack import COUPLER_STACK, stack_force, stack_guards
+from drawbar.crash.coupler_stack import SHEARED as CS_SHEARED
+from drawbar.crash.crumple_zone import CRUMPLE_ZONE, zone_force, zone_guards
 
-EMPTY, COUPLER_STACK, CRUMPLE_ZONE, ANTICLIMBER, PARALLEL, SIDE_BUFFERS, SCREW_COUPLING, RUBBER = 0, 10, 11, 12, 13, 14, 15, 16
-HYDRAULIC = 17
+from .elements import FRICTION_REAL, NEVER, SPRING, friction_real, spring
+
+EMPTY, ANTICLIMBER, PARALLEL, SIDE_BUFFERS = 0, 12, 13, 14
 SERIES = 18
 SERIES_EPS = 1e-7  # buffers.series: the stroke step of the members' stiffness (the rate split)
 BIG = 1e6  # buffers.composite.BIG
-CS_ELASTIC, CS_CRUSHING, CS_EXHAUSTED, CS_SHEARED = 0, 1, 2, 3
-CS_EPS = 1e-10  # crash.coupler_stack._EPS
-CS_CAP = 1e12  # crash.coupler_stack._CAP
-CZ_RAMP, CZ_CRUSH, CZ_SURVIVAL, CZ_UNLOAD = 0, 1, 2, 3
-CZ_EPS = 1e-12  # crash.crumple_zone._EPS
 AC_OPEN, AC_CONTACT = 0, 1
-
-
-# --- coupler stack -----------------------------------------------------------------------------
-@njit(cache=True, inline="always")
-def _stack_force(pf, i, o, z, zo, u):
-    m = z[i, zo]
-    if m == CS_CRUSHING:
-        return pf[i, o + 6]
-    if m == CS_SHEARED:
-        return 0.0
-    xe = max(u - z[i, zo + 1], 0.0)
-    k = o + 18 if m == CS_EXHAUSTED else o + 11
-    fa, fb, xa, xb, s0, s1, s2 = pf[i, k], pf[i, k + 1], pf[i, k + 2], pf[i, k + 3], pf[i, k + 4], pf[i, k + 5], pf[i, k + 6]
-    if xe <= xa:
-        return xe * s0
-    if xe <= xb:
-        return fa + (xe - xa) * s1
-    return fb + (xe - xb) * s2
-
-
-@njit(cache=True, inline="always")
-def _stack_guards(pf, i, o, z, zo, u, w, f, g, go):
-    m = z[i, zo]
-    fgb, fp, smax, fs, has_gear, x_fp = pf[i, o + 3], pf[i, o + 6], pf[i, o + 7], pf[i, o + 8], pf[i, o + 9], pf[i, o + 10]
-    g0 = g1 = g2 = g3 = NEVER
-    if m == CS_ELASTIC:
-        g0 = f - fp * (1 + CS_EPS)
-    elif m == CS_CRUSHING:
-        g0 = -w
-        g1 = (u - x_fp) - smax
-    elif m == CS_EXHAUSTED:
-        g0 = f - fs
-    if has_gear > 0 and m != CS_SHEARED and fgb < CS_CAP:
-        g2 = fgb * (1 - CS_EPS) - f if z[i, zo + 2] > 0 else f - fgb * (1 + CS_EPS)
-    if z[i, zo + 4] > 0:
-        g3 = 1.0
-    g[go], g[go + 1], g[go + 2], g[go + 3] = g0, g1, g2, g3
-
-
-# --- crumple zone ------------------------------------------------------------------------------
-@njit(cache=True, inline="always")
-def _zone_force(pf, i, o, z, zo, u, tx, ty):
-    s_end, ku, kus = pf[i, o + 4], pf[i, o + 5], pf[i, o + 6]
-    if z[i, zo] == CZ_UNLOAD:
-        smax = z[i, zo + 1]
-        k = kus if smax > s_end else ku
-        return max(z[i, zo + 2] - k * (smax - u), 0.0)
-    return table(tx, ty, int(pf[i, o + 1]), int(pf[i, o + 2]), max(u, 0.0))
-
-
-@njit(cache=True, inline="always")
-def _zone_guards(pf, i, o, z, zo, u, w, g, go):
-    m = z[i, zo]
-    g[go] = u - z[i, zo + 1] - CZ_EPS if m == CZ_UNLOAD else -w
-    if m == CZ_RAMP:
-        g[go + 1] = u - pf[i, o + 3]
-    elif m == CZ_CRUSH:
-        g[go + 1] = u - pf[i, o + 4]
-    else:
-        g[go + 1] = NEVER
-
-
-# --- screw coupling, rubber ---------------------------------------------------------------------
-@njit(cache=True, inline="always")
-def _rubber_loading(pf, i, o, u, tx, ty):
-    u = max(u, 0.0)
-    kind = pf[i, o + 1]
-    if kind == 0:
-        f = 0.0
-        for q in range(int(pf[i, o + 12])):
-            f += pf[i, o + 13 + q] * u ** (q + 1)
-        return f
-    if kind == 1:
-        return pf[i, o + 7] * (u / pf[i, o + 8]) ** pf[i, o + 9]
-    return table(tx, ty, int(pf[i, o + 10]), int(pf[i, o + 11]), u)
-
-
-@njit(cache=True, inline="always")
-def _rubber_force(pf, i, o, u, w, tx, ty):
-    T, ks, psi, vt, lam = pf[i, o + 2], pf[i, o + 3], pf[i, o + 4], pf[i, o + 5], pf[i, o + 6]
-    s = min(max((w + vt) / (2 * vt), 0.0), 1.0)
-    beta = s * s * (3.0 - 2.0 * s)
-    fl = _rubber_loading(pf, i, o, min(u, T), tx, ty)
-    return fl * (1 - psi * (1 - beta) + lam * w) + ks * max(u - T, 0.0)
-
-
-@njit(cache=True, inline="always")
-def _hydraulic_force(pf, i, o, u, w, tx, ty):
-    T, ks, f0, k, gas, L, n, q, u_pre = (pf[i, o + 1], pf[i, o + 2], pf[i, o + 3], pf[i, o + 4], pf[i, o + 5],
-                                         pf[i, o + 6], pf[i, o + 7], pf[i, o + 8], pf[i, o + 9])
-    ue = max(min(u, T), 0.0)
-    if ue < u_pre:
-        f_el = ks * ue
-    elif gas > 0:
-        f_el = f0 * (L / max(L - ue, 1e-9 * L)) ** n
-    else:
-        f_el = f0 + k * ue
-    ao = table(tx, ty, int(pf[i, o + 10]), int(pf[i, o + 11]), min(max(min(u, T), 0.0), pf[i, o + 12]))
-    wp = max(w, 0.0)
-    return f_el + q / ao**2 * wp * wp + ks * max(u - T, 0.0)
 
 
 # --- leaves: spring, stack, zone, screw coupling, rubber, hydraulic, empty -------------------------
@@ -152,17 +53,19 @@ def _hydraulic_force(pf, i, o, u, w, tx, ty):
 def leaf_force(pf, i, o, z, zo, u, w, tx, ty, scratch):
     kind = pf[i, o]
     if kind == COUPLER_STACK:
-        return _stack_force(pf, i, o, z, zo, u)
+        return stack_force(pf, i, o, z, zo, u, w, tx, ty)
     if kind == CRUMPLE_ZONE:
-        return _zone_force(pf, i, o, z, zo, u, tx, ty)
+        return zone_force(pf, i, o, z, zo, u, w, tx, ty)
     if kind == SPRING:
         return spring(pf, i, o, z, zo, u, w, scratch, 0, False)
     if kind == SCREW_COUPLING:
-        return table(tx, ty, int(pf[i, o + 1]), int(pf[i, o + 2]), max(u, 0.0))
+        return screw_force(pf, i, o, z, zo, u, w, tx, ty)
     if kind == RUBBER:
-        return _rubber_force(pf, i, o, u, w, tx, ty)
+        return rubber_force(pf, i, o, z, zo, u, w, tx, ty)
     if kind == HYDRAULIC:
-        return _hydraulic_force(pf, i, o, u, w, tx, ty)
+        return hydraulic_force(pf, i, o, z, zo, u, w, tx, ty)
+    if kind == FRICTION_REAL:
+        return friction_real(pf, i, o, z, zo, u, w, tx, ty, scratch, 0, False)
     return 0.0
 
 
@@ -170,18 +73,19 @@ def leaf_force(pf, i, o, z, zo, u, w, tx, ty, scratch):
 def leaf_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty):
     kind = pf[i, o]
     if kind == COUPLER_STACK:
-        _stack_guards(pf, i, o, z, zo, u, w, f, g, go)
+        stack_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty)
     elif kind == CRUMPLE_ZONE:
-        _zone_guards(pf, i, o, z, zo, u, w, g, go)
+        zone_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty)
     elif kind == SPRING:
-        g[go] = pf[i, o + 4] - u if z[i, zo] == 1 else u - pf[i, o + 4]
-    elif kind == RUBBER:  # SolidStopModes at the travel
-        g[go] = pf[i, o + 2] - u if z[i, zo] == 1 else u - pf[i, o + 2]
+        spring(pf, i, o, z, zo, u, w, g, go, True)
+    elif kind == RUBBER:
+        rubber_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty)
     elif kind == HYDRAULIC:
-        g[go] = pf[i, o + 1] - u if z[i, zo] == 1 else u - pf[i, o + 1]
-    elif kind == SCREW_COUPLING:  # overload: the elastic force against the breaking load
-        fe = table(tx, ty, int(pf[i, o + 1]), int(pf[i, o + 2]), max(u, 0.0))
-        g[go] = pf[i, o + 3] - fe if z[i, zo] == 1 else fe - pf[i, o + 3]
+        hydraulic_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty)
+    elif kind == SCREW_COUPLING:
+        screw_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty)
+    elif kind == FRICTION_REAL:
+        friction_real(pf, i, o, z, zo, u, w, tx, ty, g, go, True)
 
 
 @njit(cache=True)
@@ -191,7 +95,7 @@ def leaf_rest(pf, i, o, z, zo):
         return BIG if z[i, zo] == CS_SHEARED else z[i, zo + 1]
     if kind == CRUMPLE_ZONE:
         return z[i, zo + 3]
-    if kind == SPRING or kind == SCREW_COUPLING or kind == RUBBER or kind == HYDRAULIC:
+    if kind == SPRING or kind == SCREW_COUPLING or kind == RUBBER or kind == HYDRAULIC or kind == FRICTION_REAL:
         return 0.0
     return BIG  # an empty slot
 

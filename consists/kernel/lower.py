@@ -22,6 +22,7 @@ import numpy as np
 from drawbar.buffers.friction_real import FrictionReal
 from drawbar.buffers.friction_theoretical import FrictionTheoretical
 from drawbar.buffers.hydraulic import Hydraulic
+from drawbar.buffers.jit import FlatTables
 from drawbar.buffers.rubber import Rubber
 from drawbar.buffers.screw_coupling import ScrewCoupling
 from drawbar.buffers.series import Series
@@ -39,98 +40,48 @@ from drawbar.crash.coupler_stack import CouplerStack
 from drawbar.crash.crumple_zone import CrumpleZone
 from drawbar.crash.parallel import Parallel
 
-from .composites import (ANTICLIMBER, COUPLER_STACK, CRUMPLE_ZONE, EMPTY, HYDRAULIC, PARALLEL, RUBBER,
-                         SCREW_COUPLING, SERIES, SIDE_BUFFERS)
+from .composites import ANTICLIMBER, EMPTY, PARALLEL, SERIES, SIDE_BUFFERS
 from .elements import FRICTION_REAL, FRICTION_THEORETICAL, SPRING, TREE
 
 _EXT_KINDS = (RunningResistance, PneumaticBrakes, GradeForce, CurveResistance, Traction, DynamicBrake)
 
 
-class _Tables:
-    def __init__(self):
-        self.x: list[float] = []
-        self.y: list[float] = []
-
-    def add(self, x, y, slope) -> tuple[int, int]:
-        """A curve's points, then (in ``y``) its segment slopes: ``Tables.slope``, the same numbers."""
-        x, y, slope = np.asarray(x, float), np.asarray(y, float), np.asarray(slope, float)
-        start = len(self.x)
-        self.x.extend(x.tolist() + [0.0] * len(x))
-        self.y.extend(y.tolist() + slope.tolist() + [0.0] * (len(x) - len(slope)))
-        return start, len(x)
+def _rows(e, tabs: FlatTables) -> np.ndarray:
+    rows = [e.block(i, tabs) for i in range(e.n)]
+    pf = np.zeros((e.n, max([len(r) for r in rows] + [1])))
+    for i, r in enumerate(rows):
+        pf[i, : len(r)] = r
+    return pf
 
 
-def _friction_real(e: FrictionReal, tabs: _Tables):
-    pf = np.zeros((e.n, 9))
-    ik = np.zeros((e.n, 4), dtype=np.int64)
-    for i in range(e.n):
-        mL = e.FL.last[i] + 2
-        mU = e.FU.last[i] + 2
-        ik[i, 0:2] = tabs.add(e.FL.x[i, :mL], e.FL.y[i, :mL], e.FL.slope[i, : mL - 1])
-        ik[i, 2:4] = tabs.add(e.FU.x[i, :mU], e.FU.y[i, :mU], e.FU.slope[i, : mU - 1])
-    pf[:, 0], pf[:, 1], pf[:, 2], pf[:, 3] = e.T, e.K, e.ks, e.blend.astype(float)
-    pf[:, 4], pf[:, 5], pf[:, 6], pf[:, 7], pf[:, 8] = e.vl, e.vu, e.c, e.gain, e.vref
-    return FRICTION_REAL, pf, ik
-
-
-def spring_block(e: Spring, i: int) -> list[float]:
-    return [float(SPRING), e.k[i], e.f0[i], e.c[i], e.travel[i], e.ks[i], e.u_pre[i], e.f_travel[i]]
-
-
-def _spring(e: Spring, tabs: _Tables):
-    pf = np.array([spring_block(e, i) for i in range(e.n)])
-    return SPRING, pf, np.zeros((e.n, 4), dtype=np.int64)
-
-
-def _friction_theoretical(e: FrictionTheoretical, tabs: _Tables):
-    pf = np.stack([e.kL, e.kU, e.travel, e.ks, e.f_bottom], axis=1)
-    return FRICTION_THEORETICAL, pf, np.zeros((e.n, 4), dtype=np.int64)
+def _direct(kind):
+    """A family the kernel evaluates directly: its own parameter blocks (``block``)."""
+    return lambda e, tabs: (kind, _rows(e, tabs), np.zeros((e.n, 4), dtype=np.int64))
 
 
 # --- crash composites: one parameter block per part (layouts in consists.kernel.composites) ----------
-def _leaf_block(e, l: int, tabs: _Tables):
-    if type(e) is Spring:
-        return spring_block(e, l)
-    if type(e) is CouplerStack:
-        x_fp = e._x(e.fp, np.zeros(e.n, dtype=bool))
-        knots = [float(a[l]) for a in e._knots[0]] + [float(a[l]) for a in e._knots[1]]
-        return [float(COUPLER_STACK), e.cg[l], e.cgs[l], e.fgb[l], e.ct[l], e.cts[l], e.fp[l], e.smax[l], e.fs[l],
-                float(e.has_gear[l]), x_fp[l], *knots]
-    if type(e) is CrumpleZone:
-        start, n = tabs.add(e.S[l], e.F[l], e.slope[l])
-        return [float(CRUMPLE_ZONE), float(start), float(n), e.s1[l], e.s_end[l], e.ku[l], e.kus[l]]
-    if type(e) is ScrewCoupling:
-        m = e.F.last[l] + 2
-        start, n = tabs.add(e.F.x[l, :m], e.F.y[l, :m], e.F.slope[l, : m - 1])
-        return [float(SCREW_COUPLING), float(start), float(n), e.fb[l]]
-    if type(e) is Rubber:
-        m = e.tab.last[l] + 2
-        start, n = tabs.add(e.tab.x[l, :m], e.tab.y[l, :m], e.tab.slope[l, : m - 1])
-        deg = e.a.shape[1]
-        return [float(RUBBER), float(e.kind[l]), e.T[l], e.ks[l], e.psi[l], e.vt[l], e.lam[l], e.pf[l], e.pu[l], e.pn[l],
-                float(start), float(n), float(deg), *[float(a) for a in e.a[l]]]
-    if type(e) is Hydraulic:
-        m = e.Ao.last[l] + 2
-        start, n = tabs.add(e.Ao.x[l, :m], e.Ao.y[l, :m], e.Ao.slope[l, : m - 1])
-        return [float(HYDRAULIC), e.T[l], e.ks[l], e.f0[l], e.k[l], float(e.gas[l]), e.L[l], e.nexp[l], e.q[l],
-                e.u_pre[l], float(start), float(n), float(e.Ao.x[l, e.Ao.last[l] + 1])]
-    return None
+_LEAVES = (Spring, CouplerStack, CrumpleZone, ScrewCoupling, Rubber, Hydraulic, FrictionReal)  # parts of a tree
 
 
-def _member_leaf(member, l: int, tabs: _Tables):
+def _leaf_block(e, l: int, tabs: FlatTables):
+    """The kernel block of instance ``l`` of a leaf family (its own ``block``), None for another family."""
+    return e.block(l, tabs) if type(e) in _LEAVES else None
+
+
+def _member_leaf(member, l: int, tabs: FlatTables):
     """The block of instance ``l`` of a ``buffers.composite.Member`` (one element per instance)."""
     part = member.parts[member.part_of[l]]
     return _leaf_block(part.elem, int(member.local[l]), tabs)
 
 
-def _slot_block(slot, i: int, tabs: _Tables, nested: bool):
+def _slot_block(slot, i: int, tabs: FlatTables, nested: bool):
     if not slot.present[i]:
         return [float(EMPTY)]
     part = slot.parts[slot.part_of[i]]
     return _part_block(part.elem, int(slot.local[i]), tabs, nested)
 
 
-def _part_block(e, l: int, tabs: _Tables, nested: bool = False):
+def _part_block(e, l: int, tabs: FlatTables, nested: bool = False):
     if type(e) is Anticlimber and not nested:
         sub = _slot_block(e.sub, l, tabs, nested=True)
         return None if sub is None else [float(ANTICLIMBER), e.gap[l], float(e.sub.n_guards), *sub]
@@ -140,7 +91,7 @@ def _part_block(e, l: int, tabs: _Tables, nested: bool = False):
     return _leaf_block(e, l, tabs)
 
 
-def _series_block(e: Series, i: int, tabs: _Tables):
+def _series_block(e: Series, i: int, tabs: FlatTables):
     """Two members, each a parallel or a part (rate independent: the schema checks it)."""
     head, blocks = [float(SERIES)], []
     at = 7
@@ -158,7 +109,7 @@ def _series_block(e: Series, i: int, tabs: _Tables):
     return head + blocks
 
 
-def _tree_block(e, i: int, tabs: _Tables):
+def _tree_block(e, i: int, tabs: FlatTables):
     if type(e) is Series:
         return _series_block(e, i, tabs)
     if type(e) is not Parallel:
@@ -175,7 +126,7 @@ def _tree_block(e, i: int, tabs: _Tables):
     return head + blocks
 
 
-def _tree(e, tabs: _Tables):
+def _tree(e, tabs: FlatTables):
     """Any element lowered as a tree of parts (crash composites, and rubber, hydraulic, screw coupling and
     side buffers as one-part trees): ``consists.kernel.composites``."""
     if e.n_guards > 64:  # the buffer of consists.kernel.rhs.guard_values
@@ -191,7 +142,8 @@ def _tree(e, tabs: _Tables):
     return TREE, pf, ik
 
 
-_ELEMENTS = {FrictionReal: _friction_real, Spring: _spring, FrictionTheoretical: _friction_theoretical,
+_ELEMENTS = {FrictionReal: _direct(FRICTION_REAL), Spring: _direct(SPRING),
+             FrictionTheoretical: _direct(FRICTION_THEORETICAL),
              CouplerStack: _tree, CrumpleZone: _tree, Anticlimber: _tree, Parallel: _tree,
              ScrewCoupling: _tree, Rubber: _tree, SideBuffers: _tree, Hydraulic: _tree, Series: _tree}
 
@@ -199,7 +151,7 @@ _ELEMENTS = {FrictionReal: _friction_real, Spring: _spring, FrictionTheoretical:
 def lower(system):
     """``(P, reason)``: the static arrays of ``system``, or ``(None, why not)``."""
     conns = system.conns
-    tabs = _Tables()
+    tabs = FlatTables()
     iks, pfs = [], []
     for key in conns._keys:
         g = conns.groups[key]
@@ -226,8 +178,7 @@ def lower(system):
         pf[r : r + len(p), : p.shape[1]] = p
         r += len(p)
     ik = np.concatenate(iks) if iks else np.zeros((0, 8), dtype=np.int64)
-    tx = np.array(tabs.x + [0.0, 1.0])  # never empty (numba types)
-    ty = np.array(tabs.y + [0.0, 0.0])
+    tx, ty = tabs.arrays()
 
     n, m = system.n, system.m
     ext_pos = np.full(len(_EXT_KINDS), -1, dtype=np.int64)
@@ -278,7 +229,7 @@ def lower(system):
         return (np.stack([np.broadcast_to(getattr(fe, scale_attr), n), np.broadcast_to(fe.length, n)], axis=1),
                 float(fe.offset), fe.starts.astype(float), np.asarray(getattr(fe, values_attr), float))
 
-    curves = _Tables()  # effort curves of traction and dynamic brake, np.interp semantics
+    curves = FlatTables()  # effort curves of traction and dynamic brake, np.interp semantics
 
     def effort(q):
         if q not in found:
@@ -291,8 +242,7 @@ def lower(system):
     tr_body, tr_tab = effort(4)
     tr_par = (np.stack([found[4].power, found[4].cap], axis=1).astype(float) if 4 in found else np.zeros((0, 2)))
     db_body, db_tab = effort(5)
-    cx = np.array(curves.x + [0.0, 1.0])
-    cy = np.array(curves.y + [0.0, 0.0])
+    cx, cy = curves.arrays()
     gr = profile(2, "mg", "grade")
     cu = profile(3, "mgk", "curvature")
     x0d = (system.x0[system.rear] - system.x0[system.front]).astype(float)

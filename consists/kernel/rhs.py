@@ -53,7 +53,7 @@ def _instance(kind, i, u, w, z, pf, ik, tx, ty, g, go, active, scratch):
         tree_guards(pf, i, z, u, w, f, g, go, ik[i, 4], active, tx, ty, scratch)
         return f
     if kind == FRICTION_REAL:
-        return max(friction_real(i, u, w, z, pf, ik, tx, ty, g, go, active), 0.0)
+        return max(friction_real(pf, i, 0, z, 0, u, w, tx, ty, g, go, active), 0.0)
     if kind == SPRING:
         return max(spring(pf, i, 0, z, 0, u, w, g, go, active), 0.0)
     return max(friction_theoretical(i, u, w, z, pf, g, go, active), 0.0)
@@ -155,7 +155,7 @@ def evaluate(t, y, P, D):
             f = max(tree_force(pf, i, z, u, w, tx, ty, scratch), 0.0)
             tree_guards(pf, i, z, u, w, f, g, ik[i, 3], ik[i, 4], a_, tx, ty, scratch)
         elif kind == FRICTION_REAL:
-            f = max(friction_real(i, u, w, z, pf, ik, tx, ty, g, ik[i, 3], a_), 0.0)
+            f = max(friction_real(pf, i, 0, z, 0, u, w, tx, ty, g, ik[i, 3], a_), 0.0)
         elif kind == SPRING:
             f = max(spring(pf, i, 0, z, 0, u, w, g, ik[i, 3], a_), 0.0)
         else:

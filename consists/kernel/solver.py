@@ -11,6 +11,8 @@ from numba import njit
 
 from drawbar.consists import integrator as _ref
 
+from drawbar.buffers.friction_real import friction_real_reset
+
 from .rhs import connection_force, evaluate, guard_values
 
 A = np.zeros((6, 6))
@@ -212,3 +214,183 @@ def track_peaks(t, S, d, side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke):
             u = max(s * (d[j] - off), 0.0)
             if u > stroke[j]:
                 stroke[j] = u
+
+
+PEAK_NEAR = 0.7  # consists.integrator.Integrator.PEAK_NEAR
+STOP, YIELD, HANDOVER, CASCADE, NO_TRANSITION = 0, 1, 2, 3, 4  # why advance returned
+
+
+@njit(cache=True)
+def flip_peaks(y0, K, h, S0, dd0, rigid0, S1, dd1, rigid1, theta_end, n, P, D, PD,
+               peak_c, t_c, peak_t, t_t, stroke, t0):
+    """``Integrator._flip_thetas`` and ``_flip_peaks`` in one: the compliant connections near their peak
+    whose stroke rate changes sign inside the step, each evaluated alone at its flip (rounded to 1e-6 of
+    the step), their peaks and gear travels updated in place."""
+    front, rear = P[8], P[9]
+    off_c = P[12]
+    side, off_t = D[1], D[2]
+    m = S0.size
+    nj = 0
+    J = np.empty(m, dtype=np.int64)
+    for j in range(m):
+        if dd0[j] * dd1[j] < 0 and not rigid0[j] and not rigid1[j]:
+            if max(abs(S0[j]), abs(S1[j])) >= PEAK_NEAR * max(peak_c[j], peak_t[j]):
+                J[nj] = j
+                nj += 1
+    if nj == 0:
+        return
+    J = J[:nj]
+    y0r = np.empty(2 * nj)
+    Q = np.zeros((2 * nj, 4))
+    fa = np.empty(nj)
+    for q in range(nj):
+        j = J[q]
+        for r, row in ((q, n + rear[j]), (q + nj, n + front[j])):
+            y0r[r] = y0[row]
+            for p in range(4):
+                acc = 0.0
+                for s in range(7):
+                    acc += K[s, row] * PD[s, p]
+                Q[r, p] = acc
+        fa[q] = dd0[j]
+    th = np.round(flip_thetas(y0r, Q, h, fa, theta_end, nj), 6)
+    keep = 0
+    for q in range(nj):
+        if th[q] > 0 and th[q] < theta_end:
+            J[keep], th[keep] = J[q], th[q]
+            keep += 1
+    if keep == 0:
+        return
+    J, th = J[:keep], th[:keep]
+    S, d = forces_at(y0, K, h, th, J, n, P, D, PD)
+    for q in range(keep):
+        j = J[q]
+        tq = t0 + th[q] * h
+        if S[q] > peak_c[j]:
+            peak_c[j], t_c[j] = S[q], tq
+        if -S[q] > peak_t[j]:
+            peak_t[j], t_t[j] = -S[q], tq
+        sg = side[j]
+        if sg != 0:
+            off = off_c[j] if sg > 0 else -off_t[j]
+            u = max(sg * (d[q] - off), 0.0)
+            if u > stroke[j]:
+                stroke[j] = u
+
+
+@njit(cache=True, error_model="numpy")
+def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, event_tol, refine,
+            gmap, n, P, D, A, B, C, E, PD, peak_c, t_c, peak_t, t_t, stroke, ev_t, ev_j, ev_code, ev_v):
+    """Steps of ``Integrator.run`` without returning to Python, while every event is a kink of a real
+    friction gear (continuous force: ``friction_real`` reversals and returns onto a curve, bottoming).
+    Each step: Dormand-Prince step and error control, flip peaks, peak tracking; at a kink: location,
+    the gear's reset (``buffers.friction_real.friction_real_reset``), one evaluation at the event.
+
+    ``out``: the evaluation at ``(t, y)``. Returns ``(why, t, y, dy, evaluation at (t, y), h, events,
+    steps, rejected, evaluations, y1, K, err, evaluation at y1)``: ``why`` is ``STOP`` at ``t_stop`` (a
+    step that ends at a scheduled input change before ``t_end`` is not tracked: the caller applies the
+    change, settles and samples), ``YIELD`` after ``max_steps`` steps or with a full event buffer,
+    ``HANDOVER`` when the step just taken (``y1, K, err``) has an event of another kind or a non-finite
+    state (the caller goes on with it as with its own step), ``CASCADE`` when a guard is positive after
+    a reset (the caller settles at ``t``, then samples), ``NO_TRANSITION`` (a guard fired that its mode
+    has no transition for: a model error)."""
+    ik, pf, tx, ty = P[4], P[5], P[6], P[7]
+    z = D[0]
+    track_side, off_c, off_t = D[1], P[12], D[2]
+    cap = ev_t.size
+    n_ev = 0
+    steps = 0
+    rejected = 0
+    n_eval = 0
+    g = out[7]
+    y1, K, err, out1 = y, np.zeros((7, y.size)), 0.0, out
+    why = YIELD
+    while True:
+        if t >= t_stop - 1e-12:
+            why = STOP
+            break
+        if steps >= max_steps or n_ev + 8 > cap:
+            why = YIELD
+            break
+        h = min(h, max_step, t_stop - t)
+        y1, K, err, out1 = step(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E)
+        n_eval += 6
+        finite = True
+        for q in range(y1.size):
+            if not np.isfinite(y1[q]):
+                finite = False
+                break
+        if not finite:
+            return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1
+        if err > 1.0:
+            rejected += 1
+            h *= max(0.2, 0.9 * err ** -0.2)
+            continue
+        g1 = out1[7]
+        nc = 0
+        kinks = True
+        for q in range(g.size):
+            if g[q] <= 0 and g1[q] > 0:
+                nc += 1
+                inst = gmap[q, 0] if q < gmap.shape[0] else -1
+                if inst < 0 or ik[inst, 0] != 1:  # not a friction_real instance (kind code 1)
+                    kinks = False
+        if nc > 0 and not kinks:
+            return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1
+        grow = min(5.0, 0.9 * max(err, 1e-10) ** -0.2)
+        if nc > 0:
+            cand = np.empty(nc, dtype=np.int64)
+            c = 0
+            for q in range(g.size):
+                if g[q] <= 0 and g1[q] > 0:
+                    cand[c] = q
+                    c += 1
+            th, ye, oute, fired, ne = locate(t, y, K, h, g, g1, cand, event_tol / h, P, D, PD)
+            n_eval += ne
+            if refine:
+                flip_peaks(y, K, h, out[1], out[3], out[13], oute[1], oute[3], oute[13], th, n, P, D, PD,
+                           peak_c, t_c, peak_t, t_t, stroke, t)
+            te = t + th * h
+            track_peaks(te, oute[1], oute[2], track_side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke)
+            done = np.zeros(ik.shape[0], dtype=np.bool_)
+            for q in range(nc):
+                if not fired[q]:
+                    continue
+                inst, col = gmap[cand[q], 0], gmap[cand[q], 1]
+                if done[inst]:
+                    continue  # one reset per element per pass: the cascade check below sees the rest
+                done[inst] = True
+                code = friction_real_reset(pf, inst, 0, z, 0, col, oute[8][inst], tx, ty)
+                j = ik[inst, 1]
+                ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = te, j, code
+                ev_v[n_ev, 0], ev_v[n_ev, 1], ev_v[n_ev, 2] = oute[1][j], oute[2][j], oute[3][j]
+                n_ev += 1
+                if code == 0:
+                    return NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1
+            t, y = te, ye.copy()
+            out = evaluate(t, y, P, D)
+            n_eval += 1
+            g = out[7]
+            steps += 1
+            h *= min(grow, 1.0)  # the error estimate was of a step that ran past the event in the old mode
+            positive = False
+            for q in range(g.size):
+                if g[q] > 0:
+                    positive = True
+                    break
+            if positive:
+                why = CASCADE
+                break
+            dy = out[0]
+        else:
+            if refine:
+                flip_peaks(y, K, h, out[1], out[3], out[13], out1[1], out1[3], out1[13], 1.0, n, P, D, PD,
+                           peak_c, t_c, peak_t, t_t, stroke, t)
+            t, y, dy, out, g = t + h, y1, K[6], out1, g1
+            steps += 1
+            h *= grow
+        if abs(t - t_stop) < 1e-12 and t_stop < t_end:
+            why = STOP  # a scheduled input changes here: the caller applies it, settles and samples
+            break
+        track_peaks(t, out[1], out[2], track_side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke)
+    return why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1

@@ -72,6 +72,14 @@ def aar_freight() -> dict:
     return doc
 
 
+def unlike_real_gears() -> dict:
+    """The shortened PB1 train with a high-capacity gear on the locomotives: at the loco-wagon interface
+    two unlike real-characteristic gears in series (``buffers/series.py``), a tree of the kernel."""
+    doc = aar_freight()
+    doc["vehicles"]["loco"]["gear"] = "tf880-class"
+    return doc
+
+
 def traction_then_dynamic_brake() -> dict:
     """Traction notched up and down (ramped), then the dynamic brake: throttle schedules on both."""
     doc = example("traction_start.toml", 30.0)
@@ -134,6 +142,7 @@ def _systems():
     yield "traction and dynamic brake", traction_then_dynamic_brake()
     yield "freight, theoretical gears", example("freight_emergency_braking.toml")
     yield "aar freight", aar_freight()
+    yield "unlike real gears in series", unlike_real_gears()
     yield "hilly, velocity-blend gears", hilly_real_gears()
     yield "sprung impact", sprung_impact()
     yield "shunting impact", example("shunting_impact.toml")
@@ -208,10 +217,11 @@ def _both(doc):
 
 @pytest.mark.parametrize("doc", [example("two_car_impact.toml"), example("shunting_impact.toml"),
                                  example("rescue_braking.toml", 15.0), example("freight_emergency_braking.toml", 14.0),
-                                 aar_freight(), hilly_real_gears(), sprung_impact(), traction_then_dynamic_brake(),
+                                 aar_freight(), unlike_real_gears(), hilly_real_gears(), sprung_impact(), traction_then_dynamic_brake(),
                                  uic_freight(), side_buffer_impact(), side_buffer_impact("sprung_pair"),
                                  hydraulic_impact("gas_unit"), hydraulic_impact("metered")],
                          ids=["two_car_impact", "shunting_impact", "rescue_braking", "freight_emergency", "aar_freight",
+                              "unlike_real_gears",
                               "hilly_real", "sprung_impact", "traction_dynamic_brake", "uic_freight",
                               "side_buffer_impact", "sprung_side_buffers", "hydraulic_gas", "hydraulic_metered"])
 def test_runs_equal_the_reference(doc):
@@ -242,11 +252,12 @@ def test_runs_equal_the_reference(doc):
 @pytest.mark.parametrize("doc,kinds", [
     (hilly_real_gears(), {"brake_hold", "slack_closed_buff", "slack_closed_draft"}),
     (aar_freight(), {"reversal", "on_loading", "on_unloading", "brake_hold"}),
+    (unlike_real_gears(), {"reversal", "on_loading", "on_unloading", "brake_hold"}),
     (sprung_impact(), {"bottoming", "solid_released", "contact", "slack_closed_buff"}),
     (example("freight_emergency_braking.toml", 14.0), {"lock", "unlock_loading", "unlock_unloading"}),
     (traction_then_dynamic_brake(), {"throttle", "dynamic_brake", "slack_closed_draft"}),
     (side_buffer_impact(), {"contact", "bottoming", "solid_released", "slack_closed_draft", "separation"}),
-], ids=["hilly", "aar", "sprung", "theoretical", "traction", "side_buffers"])
+], ids=["hilly", "aar", "unlike_real", "sprung", "theoretical", "traction", "side_buffers"])
 def test_the_cases_reach_the_modes_they_are_meant_to_compare(doc, kinds):
     """The comparisons above prove little unless the cases reach these modes and events."""
     k, _ = _both(doc)
@@ -264,19 +275,19 @@ def test_the_cases_have_every_lowered_external_force():
 
 
 def unlike_freight_gears() -> dict:
-    """A loco with a real-characteristic gear and a wagon with a spring buffer: the two unlike gears
-    in series at their interface (``buffers/series.py``), with a member (real friction) that is not a
-    part of the kernel's trees."""
+    """A loco with a theoretical friction gear and a wagon with a spring buffer: the two unlike gears
+    in series at their interface (``buffers/series.py``), with a member that can lock (a rigid mode),
+    which the kernel's trees do not take."""
     return {
         "run": {"t_end_s": 0.05},
-        "vehicles": {"loco": {"kind": "locomotive", "mass_kg": 90e3, "length_m": 20.0, "gear": "aar-standard-friction"},
+        "vehicles": {"loco": {"kind": "locomotive", "mass_kg": 90e3, "length_m": 20.0, "gear": "mt2-theoretical"},
                      "wagon": {"kind": "wagon", "mass_kg": 60e3, "length_m": 14.0, "gear": "spring-buffer-1MN"}},
         "consists": [{"name": "t", "vehicles": ["loco", "wagon"], "speed_kmh": 5.0}],
     }
 
 
 def test_auto_falls_back_and_compiled_refuses_with_the_path():
-    doc = unlike_freight_gears()  # unlike gears in series with a real-friction member: no compiled twin
+    doc = unlike_freight_gears()  # unlike gears in series with a member that can lock: not compiled
     doc["solver"] = {}
     sc = validate(doc)
     result, system, _ = simulate(sc, "")
