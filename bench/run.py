@@ -155,6 +155,22 @@ def _both_paths(doc: dict):
     return result, system, wall, figures
 
 
+def _loops(doc: dict, result, wall: float) -> dict:
+    """The same run with every step driven from Python (``Integrator.compiled_loop`` off), in this
+    process: the compiled loop's speed-up, the share of steps it took, and that it changed nothing."""
+    from drawbar.consists.integrator import Integrator
+
+    Integrator.compiled_loop = False
+    try:
+        slow, _, wall_slow = _run(doc)
+    finally:
+        Integrator.compiled_loop = True
+    same = (len(slow.events) == len(result.events) and all(a == b for a, b in zip(slow.stats, result.stats)))
+    return {"python_loop_wall_s": wall_slow, "compiled_loop_speedup": wall_slow / wall,
+            "compiled_loop_steps_share": result.counters["compiled_loop_steps"] / max(result.counters["steps"], 1),
+            "python_loop_same_events_and_peaks": bool(same)}
+
+
 def _counts(result) -> dict:
     return {"events": len(result.events), "steps": result.counters["steps"],
             "evaluations": result.counters["evaluations"]}
@@ -163,6 +179,7 @@ def _counts(result) -> dict:
 def bench_pb1(quick: bool) -> dict:
     doc = pb1_doc(quick)
     result, system, wall, paths = _both_paths(doc)
+    loops = _loops(doc, result, wall)
     t_base = 0.5 if quick else 2.0
     short = copy.deepcopy(doc)
     short["run"]["t_end_s"] = t_base
@@ -171,7 +188,7 @@ def bench_pb1(quick: bool) -> dict:
     v = system.split(result.y)[1]
     return {
         "name": "PB1 freight braking", "vehicles": system.n, "wall_s": wall, "sim_s": result.t_end_s,
-        "rtf": result.t_end_s / wall, **paths,
+        "rtf": result.t_end_s / wall, **paths, **loops,
         "baseline": f"solve_ivp RK45, no events, first {t_base} s", "baseline_wall_s": base["baseline_numpy_rhs_wall_s"],
         "speedup_per_sim_s": (base["baseline_numpy_rhs_wall_s"] / t_base) / (wall / result.t_end_s),
         "speedup_per_sim_s_vs_compiled_rhs": (base["baseline_compiled_rhs_wall_s"] / t_base) / (wall / result.t_end_s),
@@ -184,11 +201,12 @@ def bench_pb1(quick: bool) -> dict:
 def bench_pb2(quick: bool) -> dict:
     doc = pb2_doc(quick)
     result, system, wall, paths = _both_paths(doc)
+    loops = _loops(doc, result, wall)
     t_base = result.t_end_s
     base = _baselines(doc, t_base, wall)
     return {
         "name": "PB2 crash (EN 15227 s1 preset)", "vehicles": system.n, "wall_s": wall, "sim_s": result.t_end_s,
-        "rtf": result.t_end_s / wall, **paths,
+        "rtf": result.t_end_s / wall, **paths, **loops,
         "baseline": f"solve_ivp RK45, no events, {t_base} s", "baseline_wall_s": base["baseline_numpy_rhs_wall_s"],
         "speedup_per_sim_s": base["baseline_numpy_rhs_wall_s"] / wall, **base, **_counts(result),
         **_accuracy(doc, result), "peak_rss_mb": _rss_mb(),

@@ -27,10 +27,11 @@ _ROOT = Path(__file__).resolve().parents[1]
 
 
 def compiled_sources() -> list[Path]:
-    """Every source file that holds compiled code (the models, the train kernel, the brake pipe)."""
-    out = [*sorted((_ROOT / "buffers").glob("*.py")), *sorted((_ROOT / "crash").glob("*.py")),
-           *sorted((_ROOT / "consists" / "kernel").glob("*.py"))]
-    return out + [_ROOT / "consists" / "forces" / f for f in ("common.py", "brake_pipe.py")]
+    """Every source file that holds compiled code or constants it freezes (the models, the train kernel,
+    the external forces, the integrator)."""
+    return [*sorted((_ROOT / "buffers").glob("*.py")), *sorted((_ROOT / "crash").glob("*.py")),
+            *sorted((_ROOT / "consists" / "kernel").glob("*.py")), *sorted((_ROOT / "consists" / "forces").glob("*.py")),
+            _ROOT / "consists" / "integrator.py"]  # its coefficients and constants, frozen into the kernel
 
 
 @lru_cache(maxsize=1)

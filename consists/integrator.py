@@ -48,6 +48,11 @@ _P = np.array(
 )
 
 
+# why the compiled loop (consists.kernel.solver.advance) returned: at a stop, to yield, with a step handed
+# over, for a cascade to settle
+STOP, YIELD, HANDOVER, CASCADE = 0, 1, 2, 3
+
+
 class SimulationError(RuntimeError):
     """The run failed numerically (non-finite state, event cascade, energy balance broken)."""
 
@@ -96,6 +101,7 @@ class RunResult:
 
 class Integrator:
     PEAK_NEAR = 0.7  # extra samples inside a step only where a force is within 30 % of its peak so far
+    compiled_loop = True  # False: every step through Python even where the compiled loop could take it
     def __init__(self, system: TrainSystem, options: SolverOptions | None = None,
                  recorder: Recorder | None = None, progress=None):
         self.sys = system
@@ -119,6 +125,7 @@ class Integrator:
         self.n_eval = 0
         self.n_steps = 0
         self.n_rejected = 0
+        self.n_compiled_steps = 0  # of n_steps, those the compiled loop took
         self._storm_t0, self._storm_i0 = 0.0, 0
         self._deferred: list[Event] | None = None  # the events of the settle under way
         self._rate_dep = system.conns.rate_dependent()
@@ -518,11 +525,28 @@ class Integrator:
             self._sample(y, aux)
             h = opt.first_step_s
             last_progress = wall0
+            # the compiled loop takes the steps whose events are all kinks it can reset itself (no samples
+            # for a recorder, no rate-dependent peak sampling there yet)
+            fast = (self.compiled_loop and s.kernel is not None and not self._listening
+                    and not (opt.refine_peaks and bool(self._rate_dep.any())))
             while t < t_end - 1e-12:
                 k = bisect.bisect_right(schedule, t + 1e-12)  # the next scheduled input change
                 t_stop = min(schedule[k], t_end) if k < len(schedule) else t_end
                 h = min(h, opt.max_step_s, t_stop - t)
-                y1, K, err, aux1 = self._step(t, y, dy, h)
+                if fast:
+                    why, t, y, dy, aux, h, taken = self._advance(t, y, dy, aux, h, t_stop, t_end)
+                    g = s.guards(aux)
+                    if taken is None:  # its steps are done and tracked
+                        if why != YIELD:
+                            if why == CASCADE:
+                                dy, aux, g = self._settle(t, y)
+                            t, dy, aux, g = self._scheduled(t, y, dy, aux, g, t_stop, t_end)
+                            self._sample(y, aux)
+                        last_progress = self._report(t, t_end, last_progress)
+                        continue
+                    y1, K, err, aux1 = taken  # a step with another kind of event: on as below
+                else:
+                    y1, K, err, aux1 = self._step(t, y, dy, h)
                 if not np.all(np.isfinite(y1)):
                     if h > 1e-12:
                         h *= 0.25
@@ -549,23 +573,14 @@ class Integrator:
                     if opt.refine_peaks:
                         self._peak_samples(t, y, K, h, aux, aux1, 1.0)
                     t, y, dy, aux, g = t + h, y1, dy1, aux1, g1
-                # a scheduled input change at the end of the step (also when an event was located at it)
-                if abs(t - t_stop) < 1e-12 and t_stop < t_end:
-                    t = t_stop
-                    for fe in s.external:
-                        if any(abs(ts - t) < 1e-12 for ts in fe.schedule_s):
-                            self._event(t, -1, fe.on_schedule(t), aux, name=fe.name)
-                            s.state_version += 1  # its input changed (a compiled kernel re-reads it)
-                    dy, aux, g = self._settle(t, y)
+                t, dy, aux, g = self._scheduled(t, y, dy, aux, g, t_stop, t_end)
                 self._sample(y, aux)
                 self.n_steps += 1
                 grow = min(5.0, 0.9 * max(err, 1e-10) ** -0.2)
                 # after an event the error estimate was of a step that ran past it in the old mode:
                 # it may shrink the next step, never grow it
                 h *= min(grow, 1.0) if cand.size else grow
-                if self.progress is not None and time.perf_counter() - last_progress > 0.5:
-                    self.progress(t, t_end)
-                    last_progress = time.perf_counter()
+                last_progress = self._report(t, t_end, last_progress)
         except SimulationError as exc:
             status, reason = "incomplete", str(exc)
             if self._listening:  # the state the run ended in (modes may have changed since the last sample)
@@ -573,6 +588,41 @@ class Integrator:
                 self._sample(y, aux)
         result = self._result(t, y, ke0, wall0, status, reason)
         return result
+
+    def _scheduled(self, t, y, dy, aux, g, t_stop, t_end):
+        """A scheduled input change at ``t`` (the end of a step, also when an event was located there):
+        apply it and settle. Returns ``(t, dy, aux, g)``, unchanged elsewhere."""
+        s = self.sys
+        if not (abs(t - t_stop) < 1e-12 and t_stop < t_end):
+            return t, dy, aux, g
+        t = t_stop
+        for fe in s.external:
+            if any(abs(ts - t) < 1e-12 for ts in fe.schedule_s):
+                self._event(t, -1, fe.on_schedule(t), aux, name=fe.name)
+                s.state_version += 1  # its input changed (a compiled kernel re-reads it)
+        dy, aux, g = self._settle(t, y)
+        return t, dy, aux, g
+
+    def _report(self, t, t_end, last):
+        """Call the progress callback at most every 0.5 s of wall time; returns when it last did."""
+        if self.progress is not None and time.perf_counter() - last > 0.5:
+            self.progress(t, t_end)
+            return time.perf_counter()
+        return last
+
+    def _advance(self, t, y, dy, aux, h, t_stop, t_end):
+        """Steps in the compiled loop (``consists.kernel.solver.advance``): its events logged, its
+        counters added. Returns ``(why, t, y, dy, aux, h, taken)``."""
+        peaks = (self._peak_c, self._t_c, self._peak_t, self._t_t, self._stroke)
+        why, t, y, dy, aux, h, events, steps, rejected, n_eval, taken = self.sys.kernel.advance(
+            t, y, dy, aux, h, t_stop, t_end, self.opt, self.err_scale, peaks)
+        self.n_steps += steps
+        self.n_compiled_steps += steps
+        self.n_rejected += rejected
+        self.n_eval += n_eval
+        for e in events:
+            self._log(e)
+        return why, t, y, dy, aux, h, taken
 
     def _step(self, t, y, dy, h):
         if self.sys.kernel is not None:
@@ -621,6 +671,6 @@ class Integrator:
             status=status, reason=reason, t_end_s=t, wall_s=time.perf_counter() - wall0, y=y.copy(),
             stats=stats, events=self.events, energy=energy,
             counters={"steps": self.n_steps, "rejected": self.n_rejected, "evaluations": self.n_eval,
-                      "events": len(self.events)},
+                      "events": len(self.events), "compiled_loop_steps": self.n_compiled_steps},
             stored_J=stored, dissipated_J=dissipated, external_work_J=Wext.copy(),
         )

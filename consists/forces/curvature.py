@@ -8,9 +8,25 @@ from __future__ import annotations
 
 import numpy as np
 
+from drawbar.buffers.jit import njit
 from drawbar.consists.system import ExternalForce
 
-from .common import G_MPS2, mean_over_length, soft_sign
+from .common import G_MPS2, mean_over_length, means_over_length, per_body, soft_sign
+
+
+@njit(cache=True, inline="always")
+def curve_resistance(mgk, length, front, starts, curvature, v):
+    """``-m g k / R`` of one vehicle at speed ``v`` (sign soft), ``1/R`` the mean curvature over its
+    length, front end at ``front`` (train coordinate plus the head's position on the track)."""
+    return -mgk * mean_over_length(front, length, starts, curvature) * soft_sign(v)
+
+
+@njit(cache=True, error_model="numpy")
+def _forces(mgk, length, offset, starts, curvature, x, v):
+    out = np.empty(x.size)
+    for i in range(x.size):
+        out[i] = curve_resistance(mgk[i], length[i], offset + x[i], starts, curvature, v[i])
+    return out
 
 
 class CurveResistance(ExternalForce):
@@ -21,13 +37,16 @@ class CurveResistance(ExternalForce):
         self.mgk = np.asarray(mass_kg, dtype=float) * G_MPS2 * float(k_m)
         self.length = np.asarray(length_m, dtype=float)
         self.offset = float(head_position_m)
-        self.starts = np.asarray(starts_m, dtype=float)
+        self.starts = np.ascontiguousarray(starts_m, dtype=float)
         r = np.asarray(radius_m, dtype=float)
         self.curvature = np.where(np.isfinite(r), 1.0 / np.where(np.isfinite(r), r, 1.0), 0.0)
         self.schedule_s = ()
 
     def curvature_at(self, x: np.ndarray) -> np.ndarray:
-        return mean_over_length(self.offset + x, self.length, self.starts, self.curvature)
+        x = np.ascontiguousarray(x, dtype=float)
+        return means_over_length(self.offset, x, per_body(self.length, x.size), self.starts, self.curvature)
 
     def force(self, t, x, v):
-        return -self.mgk * self.curvature_at(x) * soft_sign(v)
+        n = x.size
+        return _forces(per_body(self.mgk, n), per_body(self.length, n), self.offset, self.starts, self.curvature,
+                       np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(v, dtype=float))

@@ -8,9 +8,26 @@ from __future__ import annotations
 
 import numpy as np
 
+from drawbar.buffers.curves import interp
+from drawbar.buffers.jit import FlatTables, njit
 from drawbar.consists.system import ExternalForce
 
-from .common import Schedule, curve_interp, soft_sign
+from .common import Schedule, soft_sign, speed_curves
+
+
+@njit(cache=True, inline="always")
+def dynamic_brake_force(c, v, tx, ty, start, length):
+    """``-c F_db(|v|) sgn(v)`` of one locomotive at level ``c`` (sign soft): its braking-effort curve
+    ``(start, length)`` in the flat tables ``tx, ty`` (:func:`common.speed_curves`)."""
+    return -c * interp(tx, ty, start, length, abs(v)) * soft_sign(v)
+
+
+@njit(cache=True, error_model="numpy")
+def _forces(c, v, tab, tx, ty):
+    out = np.empty(c.size)
+    for q in range(c.size):
+        out[q] = dynamic_brake_force(c[q], v[q], tx, ty, tab[q, 0], tab[q, 1])
+    return out
 
 
 class DynamicBrake(ExternalForce):
@@ -23,13 +40,14 @@ class DynamicBrake(ExternalForce):
         self.curves = curves
         self.schedules = schedules
         self.schedule_s = sorted({t for s in schedules for t in s.times})
+        tabs = FlatTables()
+        self._tab = speed_curves(curves, tabs)
+        self._tx, self._ty = tabs.arrays()
 
     def force(self, t, x, v):
         out = np.zeros(self.n)
-        vb = v[self.bodies]
-        c = np.array([s.value(t) for s in self.schedules])
-        f = np.array([curve_interp(abs(vi), sp, fo) for vi, (sp, fo) in zip(vb, self.curves)])
-        out[self.bodies] = -c * f * soft_sign(vb)
+        c = np.array([s.value(t) for s in self.schedules], dtype=float)
+        out[self.bodies] = _forces(c, np.ascontiguousarray(v[self.bodies], dtype=float), self._tab, self._tx, self._ty)
         return out
 
     def on_schedule(self, t):

@@ -8,9 +8,25 @@ from __future__ import annotations
 
 import numpy as np
 
+from drawbar.buffers.jit import njit
 from drawbar.consists.system import ExternalForce
 
-from .common import G_MPS2, mean_over_length
+from .common import G_MPS2, mean_over_length, means_over_length, per_body
+
+
+@njit(cache=True, inline="always")
+def grade_force(mg, length, front, starts, grade):
+    """``-m g i`` of one vehicle, ``i`` the mean grade (rise/run) over its length, front end at ``front``
+    (train coordinate plus the head's position on the track)."""
+    return -mg * mean_over_length(front, length, starts, grade)
+
+
+@njit(cache=True, error_model="numpy")
+def _forces(mg, length, offset, starts, grade, x):
+    out = np.empty(x.size)
+    for i in range(x.size):
+        out[i] = grade_force(mg[i], length[i], offset + x[i], starts, grade)
+    return out
 
 
 class GradeForce(ExternalForce):
@@ -21,13 +37,16 @@ class GradeForce(ExternalForce):
         self.mg = np.asarray(mass_kg, dtype=float) * G_MPS2
         self.length = np.asarray(length_m, dtype=float)
         self.offset = float(head_position_m)
-        self.starts = np.asarray(starts_m, dtype=float)
-        self.grade = np.asarray(grade_permille, dtype=float) / 1000.0
+        self.starts = np.ascontiguousarray(starts_m, dtype=float)
+        self.grade = np.ascontiguousarray(grade_permille, dtype=float) / 1000.0
         self.schedule_s = ()
 
     def grade_at(self, x: np.ndarray) -> np.ndarray:
         """Mean grade (rise/run) over each vehicle whose front end is at train coordinate ``x``."""
-        return mean_over_length(self.offset + x, self.length, self.starts, self.grade)
+        x = np.ascontiguousarray(x, dtype=float)
+        return means_over_length(self.offset, x, per_body(self.length, x.size), self.starts, self.grade)
 
     def force(self, t, x, v):
-        return -self.mg * self.grade_at(x)
+        n = x.size
+        return _forces(per_body(self.mg, n), per_body(self.length, n), self.offset, self.starts, self.grade,
+                       np.ascontiguousarray(x, dtype=float))

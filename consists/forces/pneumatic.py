@@ -22,12 +22,73 @@ from __future__ import annotations
 
 import numpy as np
 
+from drawbar.buffers.curves import interp
+from drawbar.buffers.jit import njit
 from drawbar.consists.system import ExternalForce
 
-from .brake_pipe import P_ATM_PA, BrakePipeAir
+from .brake_pipe import D_PMAX, P_ATM_PA, BrakePipeAir
 from .common import G_MPS2, V_EPS_MPS
 
 _EPS_REL = 1e-7  # slip threshold above the brake force, relative to the vehicle's weight
+
+
+# --- one braked vehicle ``b``: its level, brake force and guard (the train kernel calls these too) ------
+@njit(cache=True, inline="always")
+def brake_level(b, t, l0, ra, rd, rT, dist, p_cyl, dp):
+    """Level of braked vehicle ``b`` in [0, 1]: ``l_0 + sum_k D_k clip((t - t_k) / T_k, 0, 1)`` over the
+    applications (rows of ``ra, rd, rT``), or, on distributor ``dist[b] >= 0`` of a pneumatic pipe, its
+    cylinder's pressure over its full-application pressure (``p_cyl``, ``dp``: ``BrakePipeAir``)."""
+    lv = l0[b]
+    for r in range(ra.shape[0]):
+        lv += rd[r, b] * min(max((t - ra[r, b]) / rT[r, b], 0.0), 1.0)
+    d = dist[b]
+    if d >= 0:
+        lv = p_cyl[d] / dp[d, D_PMAX]
+    return min(max(lv, 0.0), 1.0)
+
+
+@njit(cache=True, inline="always")
+def shoe_friction(b, mu_tab, mu_x, mu_y, v_abs):
+    """Shoe friction ``mu(|v|)`` of braked vehicle ``b``, the factor on its full force: its curve
+    ``mu_tab[b] = (start, length)`` in ``mu_x, mu_y``, or 1 (a constant friction is in the full force)."""
+    if mu_tab[b, 1] > 0:
+        return interp(mu_x, mu_y, mu_tab[b, 0], mu_tab[b, 1], v_abs)
+    return 1.0
+
+
+@njit(cache=True, inline="always")
+def brake_capacity(level, full, mu):
+    """Brake force ``l F mu``: level, full-application force, shoe friction."""
+    return level * (full * mu)
+
+
+@njit(cache=True, inline="always")
+def brake_force(direction, capacity):
+    """Force of a sliding braked vehicle, against its direction of motion."""
+    return -direction * capacity
+
+
+@njit(cache=True, inline="always")
+def brake_guard(held, reaction, capacity0, eps, v, direction):
+    """Held: slip, the reaction beyond the brake force at rest ``capacity0`` by ``eps``; sliding: stop,
+    the speed reaching zero (``V_EPS_MPS`` dead band)."""
+    if held:
+        return abs(reaction) - capacity0 - eps
+    return -v * direction - V_EPS_MPS
+
+
+@njit(cache=True, error_model="numpy")
+def _brakes(t, vb, rb, l0, ra, rd, rT, dist, p_cyl, dp, full, mu0, mu_tab, mu_x, mu_y, held, bdir, eps):
+    """Per braked vehicle at speeds ``vb`` and reactions ``rb``: level, brake force at ``|vb|``, force, guard."""
+    nb = l0.size
+    lv, cap, f, g = np.empty(nb), np.empty(nb), np.zeros(nb), np.empty(nb)
+    for b in range(nb):
+        lv[b] = brake_level(b, t, l0, ra, rd, rT, dist, p_cyl, dp)
+        cap[b] = brake_capacity(lv[b], full[b], shoe_friction(b, mu_tab, mu_x, mu_y, abs(vb[b])))
+        if not held[b]:
+            f[b] = brake_force(bdir[b], cap[b])
+        g[b] = brake_guard(held[b], rb[b], brake_capacity(lv[b], full[b], mu0[b]), eps[b], vb[b], bdir[b])
+    return lv, cap, f, g
 
 
 class PneumaticBrakes(ExternalForce):
@@ -48,18 +109,34 @@ class PneumaticBrakes(ExternalForce):
         self.air = air
         self.air_dist = (np.full(self.nb, -1, dtype=np.int64) if air_dist is None
                          else np.asarray(air_dist, dtype=np.int64))
+        self._no_air = np.full(self.nb, -1, dtype=np.int64)
+        self._no_cyl, self._no_dp = np.zeros(0), np.zeros((0, 8))
         self._on_air = np.flatnonzero(self.air_dist >= 0)
         self.n_state = air.n_state if air is not None else 0
         self.n_guards = self.nb + (air.n_guards if air is not None else 0)
         self.full = np.asarray(full_force_N, dtype=float)
-        groups: dict = {}  # vehicles sharing one friction curve: one interpolation per curve
+        # shoe friction curves, one per distinct curve, concatenated after a dummy (never empty):
+        # mu_tab[b] = (start, length) of vehicle b's curve, length 0 without one
+        self.mu_x, self.mu_y = [0.0, 1.0], [1.0, 1.0]
+        self.mu_tab = np.zeros((self.nb, 2), dtype=np.int64)
+        starts: dict = {}
         for i, c in enumerate(friction_curves):
             if c is not None:
                 key = (tuple(c[0]), tuple(c[1]))
-                groups.setdefault(key, (np.asarray(c[0], float), np.asarray(c[1], float), []))[2].append(i)
-        self.mu_groups = [(sp, mu, np.array(idx, dtype=int)) for sp, mu, idx in groups.values()]
+                if key not in starts:
+                    starts[key] = len(self.mu_x)
+                    self.mu_x.extend(np.asarray(c[0], float).tolist())
+                    self.mu_y.extend(np.asarray(c[1], float).tolist())
+                self.mu_tab[i] = starts[key], len(c[0])
+        self.mu_x, self.mu_y = np.array(self.mu_x), np.array(self.mu_y)
+        self.mu0 = np.array([shoe_friction(b, self.mu_tab, self.mu_x, self.mu_y, 0.0) for b in range(self.nb)],
+                            dtype=float)  # at rest: a held vehicle's brake force
         self.l0 = np.asarray(initial_level, dtype=float)
         self.ramps = [(np.asarray(a), np.asarray(d), np.asarray(T)) for a, d, T in ramps]
+        if self.ramps:  # the applications stacked, one row each: arrival, change, duration
+            self.ra, self.rd, self.rT = (np.stack([r[k] for r in self.ramps]).astype(float) for k in range(3))
+        else:
+            self.ra, self.rd, self.rT = np.zeros((0, self.nb)), np.zeros((0, self.nb)), np.ones((0, self.nb))
         self.eps = _EPS_REL * np.asarray(mass_kg, dtype=float)[self.bodies] * G_MPS2
         vb = np.asarray(v0, dtype=float)[self.bodies]
         self.dir = np.sign(vb).astype(int)
@@ -75,27 +152,28 @@ class PneumaticBrakes(ExternalForce):
         self.schedule_s = sorted(times)
 
     # --- the commanded level and the force -------------------------------------------------
+    def _eval(self, t: float, vb: np.ndarray, q: np.ndarray | None, rb: np.ndarray | None = None):
+        """``(level, brake force at |vb|, force, guard)`` of every braked vehicle (:func:`_brakes`)."""
+        if self.air is not None and q is not None:
+            dist, p_cyl, dp = self.air_dist, np.ascontiguousarray(self.air.cylinder_Pa(q)), self.air.dp
+        else:
+            dist, p_cyl, dp = self._no_air, self._no_cyl, self._no_dp
+        vb = np.ascontiguousarray(vb, dtype=float)
+        rb = vb if rb is None else np.ascontiguousarray(rb, dtype=float)
+        return _brakes(float(t), vb, rb, self.l0, self.ra, self.rd, self.rT, dist, p_cyl, dp, self.full, self.mu0,
+                       self.mu_tab, self.mu_x, self.mu_y, self.held, self.dir, self.eps)
+
     def level(self, t: float, q: np.ndarray | None = None) -> np.ndarray:
         """Brake level of every braked vehicle; ``q`` the pipe's states when there is a pneumatic pipe."""
-        lv = self.l0.copy()
-        for a, d, T in self.ramps:
-            lv += d * np.clip((t - a) / T, 0.0, 1.0)
-        if self.air is not None and q is not None:
-            d = self.air_dist[self._on_air]
-            lv[self._on_air] = self.air.cylinder_Pa(q)[d] / self.air.dp[d, 2]
-        return np.clip(lv, 0.0, 1.0)
+        return self._eval(t, np.zeros(self.nb), q)[0]
 
     def capacity_N(self, t: float, v_abs: np.ndarray, q: np.ndarray | None = None) -> np.ndarray:
         """Brake force of every braked vehicle at time ``t`` and speeds ``v_abs``."""
-        f = self.full.copy()
-        for sp, mu, idx in self.mu_groups:
-            f[idx] *= np.interp(v_abs[idx], sp, mu)
-        return self.level(t, q) * f
+        return self._eval(t, v_abs, q)[1]
 
     def force(self, t, x, v, q=None):
         out = np.zeros(self.n)
-        vb = v[self.bodies]
-        out[self.bodies] = np.where(self.held, 0.0, -self.dir * self.capacity_N(t, np.abs(vb), q))
+        out[self.bodies] = self._eval(t, v[self.bodies], q)[2]
         return out
 
     def on_schedule(self, t):
@@ -135,10 +213,7 @@ class PneumaticBrakes(ExternalForce):
         return m
 
     def guards(self, t, x, v, reaction, q=None, dq=None):
-        vb = v[self.bodies]
-        r = reaction[self.bodies]
-        slip = np.abs(r) - self.capacity_N(t, np.zeros(self.nb), q) - self.eps
-        g = np.where(self.held, slip, -vb * self.dir - V_EPS_MPS)
+        g = self._eval(t, v[self.bodies], q, reaction[self.bodies])[3]
         if self.air is not None:
             return np.concatenate([g, self.air.guards(q)])
         return g

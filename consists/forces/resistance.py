@@ -8,9 +8,24 @@ from __future__ import annotations
 
 import numpy as np
 
+from drawbar.buffers.jit import njit
 from drawbar.consists.system import ExternalForce
 
-from .common import soft_sign
+from .common import per_body, soft_sign
+
+
+@njit(cache=True, inline="always")
+def running_resistance(A, B, C, v):
+    """Davis resistance of one vehicle at speed ``v``: ``-(A sgn(v) + (B + C |v|) v)``, the sign soft."""
+    return -soft_sign(v) * A - (B + C * abs(v)) * v
+
+
+@njit(cache=True, error_model="numpy")
+def _forces(A, B, C, v):
+    out = np.empty(v.size)
+    for i in range(v.size):
+        out[i] = running_resistance(A[i], B[i], C[i], v[i])
+    return out
 
 
 class RunningResistance(ExternalForce):
@@ -21,5 +36,6 @@ class RunningResistance(ExternalForce):
         self.schedule_s = ()
 
     def force(self, t, x, v):
-        s = np.abs(v)
-        return -soft_sign(v) * self.A - (self.B + self.C * s) * v
+        n = v.size
+        return _forces(per_body(self.A, n), per_body(self.B, n), per_body(self.C, n),
+                       np.ascontiguousarray(v, dtype=float))

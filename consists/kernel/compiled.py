@@ -9,10 +9,14 @@ import numpy as np
 
 from drawbar.consists.system import Aux, TrainSystem
 
+from drawbar.buffers.friction_real import EVENT_KINDS as FRICTION_REAL_EVENTS
+from drawbar.consists.recorder import Event
+
 from .elements import FRICTION_THEORETICAL
-from .lower import air_dynamic, schedule_segments
+from .lower import air_dynamic, guard_map, schedule_segments
 from .rhs import evaluate as _evaluate
-from .solver import A, B, C, E, PD, dense, flip_thetas, forces_at, locate, step, track_peaks
+from .solver import A, B, C, E, PD, advance, dense, flip_thetas, forces_at, locate, step, track_peaks
+from .solver import CASCADE, HANDOVER, NO_TRANSITION, STOP, YIELD  # noqa: F401  (re-exported: why advance returned)
 
 
 def _interruptible(method):
@@ -82,6 +86,9 @@ class CompiledSystem:
         self._no_R, self._no_cb = np.zeros(0, dtype=np.int64), np.zeros((1, 0))
         self._synced = None
         self.sync()
+        self.gmap = guard_map(conns)
+        cap = 4096  # events of one advance call
+        self._ev = (np.zeros(cap), np.zeros(cap, dtype=np.int64), np.zeros(cap, dtype=np.int64), np.zeros((cap, 3)))
 
     def sync(self) -> None:
         """Copy the mode states (changed by the reference resets) into the kernel's arrays."""
@@ -121,8 +128,10 @@ class CompiledSystem:
 
     def _aux(self, t, y, out) -> Aux:
         n, q0 = self.sys.n, self.sys.q0
-        return Aux(t, out[2], out[3], out[1], out[13], out[14], out[15], _Cache(self.ranges, out), out[4],
-                   out[5], y[:n], y[n : 2 * n], out[6], self.stuck, g=out[7], q=y[q0:], dq=out[0][q0:])
+        aux = Aux(t, out[2], out[3], out[1], out[13], out[14], out[15], _Cache(self.ranges, out), out[4],
+                  out[5], y[:n], y[n : 2 * n], out[6], self.stuck, g=out[7], q=y[q0:], dq=out[0][q0:])
+        aux.kernel_out = out  # the compiled evaluation itself, for advance
+        return aux
 
     # --- what the integrator calls (each a call into compiled code) -------------------------------
     @_interruptible
@@ -155,6 +164,38 @@ class CompiledSystem:
     def forces_at(self, y0, K, h, thetas, J):
         self.sync()
         return forces_at(y0, K, h, thetas, J, self.sys.n, self.P, self.D, PD)
+
+    @_interruptible
+    def advance(self, t, y, dy, aux, h, t_stop, t_end, opt, err_scale, peaks, max_steps=2000):
+        """Steps in compiled code while every event is a real friction gear's kink (``solver.advance``):
+        ``(why, t, y, dy, aux, h, events, steps, rejected, evaluations, step)`` with ``step`` the
+        ``(y1, K, err, aux1)`` of a step handed over to the caller (``why == HANDOVER``), else None. The
+        gears' modes changed by the compiled resets are copied back into their families."""
+        self.sync()
+        ev_t, ev_j, ev_code, ev_v = self._ev
+        r = advance(t, y, dy, aux.kernel_out, h, t_stop, t_end, opt.max_step_s, max_steps, err_scale, opt.rtol,
+                    opt.event_tol_s, opt.refine_peaks, self.gmap, self.sys.n, self.P, self.D, A, B, C, E, PD,
+                    *peaks, ev_t, ev_j, ev_code, ev_v)
+        why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1 = r
+        events = []
+        if n_ev:
+            conns = self.sys.conns
+            for a, b, g in self._zs:
+                g.z[:] = self.z[a:b, : g.z.shape[1]]
+            conns.version += 1
+            self._synced = (conns.version, *self._synced[1:])  # the kernel's arrays hold these modes already
+            names = conns.names
+            for q in range(n_ev):
+                if ev_code[q] == 0:
+                    continue
+                j = int(ev_j[q])
+                events.append(Event(t=float(ev_t[q]), element=names[j], kind=FRICTION_REAL_EVENTS[int(ev_code[q])],
+                                    values={"force_N": float(ev_v[q, 0]), "stroke_m": float(ev_v[q, 1]),
+                                            "stroke_rate_mps": float(ev_v[q, 2])}))
+        if why == NO_TRANSITION:
+            raise RuntimeError(f"friction_real: a guard fired that its mode has no transition for, at t = {t:.9f} s")
+        taken = (y1, K, err, self._aux(t + h, y1, out1)) if why == HANDOVER else None
+        return why, t, y, dy, self._aux(t, y, out), h, events, steps, rejected, n_eval, taken
 
     @_interruptible
     def track_peaks(self, aux, peak_c, t_c, peak_t, t_t, stroke):

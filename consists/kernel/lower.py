@@ -28,6 +28,7 @@ from drawbar.buffers.screw_coupling import ScrewCoupling
 from drawbar.buffers.series import Series
 from drawbar.buffers.side_buffers import SideBuffers
 from drawbar.buffers.spring import Spring
+from drawbar.consists.forces.common import speed_curves
 from drawbar.consists.forces.curvature import CurveResistance
 from drawbar.consists.forces.dynamic_brake import DynamicBrake
 from drawbar.consists.forces.grade import GradeForce
@@ -199,28 +200,16 @@ def lower(system):
     br_body = np.zeros(0, dtype=np.int64)
     br_par = np.zeros((0, 4))
     br_mu = np.zeros((0, 2), dtype=np.int64)
-    mu_x, mu_y = [0.0, 1.0], [1.0, 1.0]
+    mu_x, mu_y = np.array([0.0, 1.0]), np.array([1.0, 1.0])
     ra = np.zeros((0, 0))
     rd = np.zeros((0, 0))
     rT = np.ones((0, 0))
-    if 1 in found:
+    if 1 in found:  # the brakes' own arrays (consists/forces/pneumatic.py)
         fe = found[1]
         br_body = fe.bodies.astype(np.int64)
-        br_par = np.stack([fe.full, fe.l0, fe.eps, np.ones(fe.nb)], axis=1)  # .., friction at rest
-        br_mu = np.zeros((fe.nb, 2), dtype=np.int64)
-        for sp, mu, idx in fe.mu_groups:
-            br_par[idx, 3] = np.interp(0.0, sp, mu)
-            start = len(mu_x)
-            mu_x.extend(np.asarray(sp, float).tolist())
-            mu_y.extend(np.asarray(mu, float).tolist())
-            br_mu[idx, 0] = start
-            br_mu[idx, 1] = len(sp)
-        if fe.ramps:
-            ra = np.stack([a for a, _, _ in fe.ramps]).astype(float)
-            rd = np.stack([d for _, d, _ in fe.ramps]).astype(float)
-            rT = np.stack([T for _, _, T in fe.ramps]).astype(float)
-        else:
-            ra, rd, rT = np.zeros((0, fe.nb)), np.zeros((0, fe.nb)), np.ones((0, fe.nb))
+        br_par = np.stack([fe.full, fe.l0, fe.eps, fe.mu0], axis=1)  # .., friction at rest
+        br_mu, mu_x, mu_y = fe.mu_tab, fe.mu_x, fe.mu_y
+        ra, rd, rT = fe.ra, fe.rd, fe.rT
 
     def profile(q, scale_attr, values_attr):
         if q not in found:
@@ -235,9 +224,7 @@ def lower(system):
         if q not in found:
             return np.zeros(0, dtype=np.int64), np.zeros((0, 2), dtype=np.int64)
         fe = found[q]
-        tab = np.array([curves.add(sp, fo, np.zeros(max(len(sp) - 1, 0))) for sp, fo in fe.curves],
-                       dtype=np.int64).reshape(-1, 2)
-        return fe.bodies.astype(np.int64), tab
+        return fe.bodies.astype(np.int64), speed_curves(fe.curves, curves)
 
     tr_body, tr_tab = effort(4)
     tr_par = (np.stack([found[4].power, found[4].cap], axis=1).astype(float) if 4 in found else np.zeros((0, 2)))
@@ -258,7 +245,19 @@ def lower(system):
             buff_inst[j] = first[conns.buff_ref[j][0]] + conns.buff_ref[j][1]
         if conns.draft_ref[j] is not None:
             draft_inst[j] = first[conns.draft_ref[j][0]] + conns.draft_ref[j][1]
-    gmap = np.zeros((conns.n_guards, 2), dtype=np.int64)  # flat guard -> (instance or -1: wrapper, column)
+    gmap = guard_map(conns)
+    P = (n, m, system.ny, conns.n_guards, ik, pf, tx, ty, system.front.astype(np.int64),
+         system.rear.astype(np.int64), x0d, conns.scale.astype(float), conns.off_c.astype(float),
+         conns.has_buff.copy(), system.minv.astype(float), ext_pos, res, br_body, br_par, br_mu,
+         mu_x, mu_y, ra, rd, rT, *gr, *cu, gmap, buff_inst, draft_inst,
+         tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy, *air_tables(found.get(1), system.q0))
+    return P, ""
+
+
+def guard_map(conns) -> np.ndarray:
+    """Flat guard -> ``(instance, column)``; ``(-1, 0 or 1)`` for the connection wrapper's guards."""
+    m = conns.m
+    gmap = np.zeros((conns.n_guards, 2), dtype=np.int64)
     gmap[: 2 * m, 0] = -1
     gmap[: 2 * m, 1] = np.tile([0, 1], m)
     start = 0
@@ -268,12 +267,7 @@ def lower(system):
             for c in range(g.elem.n_guards):
                 gmap[conns.guard_slices[key].start + i * g.elem.n_guards + c] = (start + i, c)
         start += g.elem.n
-    P = (n, m, system.ny, conns.n_guards, ik, pf, tx, ty, system.front.astype(np.int64),
-         system.rear.astype(np.int64), x0d, conns.scale.astype(float), conns.off_c.astype(float),
-         conns.has_buff.copy(), system.minv.astype(float), ext_pos, res, br_body, br_par, br_mu,
-         np.array(mu_x), np.array(mu_y), ra, rd, rT, *gr, *cu, gmap, buff_inst, draft_inst,
-         tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy, *air_tables(found.get(1), system.q0))
-    return P, ""
+    return gmap
 
 
 def air_tables(brakes, q0: int) -> tuple:

@@ -12,36 +12,22 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from drawbar.consists.forces.brake_pipe import D_PMAX, air_guards, air_rates
-from drawbar.consists.forces.common import V_EPS_MPS, V_REG_MPS
+# the external forces' one implementation, in their own files (consists/forces/)
+from drawbar.consists.forces.brake_pipe import air_guards, air_rates
+from drawbar.consists.forces.common import schedule_value
+from drawbar.consists.forces.curvature import curve_resistance
+from drawbar.consists.forces.dynamic_brake import dynamic_brake_force
+from drawbar.consists.forces.grade import grade_force
+from drawbar.consists.forces.pneumatic import (brake_capacity, brake_force, brake_guard, brake_level,
+                                               shoe_friction)
+from drawbar.consists.forces.resistance import running_resistance
+from drawbar.consists.forces.traction import tractive_effort
 
 from .composites import tree_force, tree_guards, tree_rest
 from .elements import (FRICTION_REAL, FRICTION_THEORETICAL, FT_LOCKED, NEVER, SPRING, TREE, friction_real,
-                       friction_theoretical, friction_theoretical_bounds, interp, spring)
+                       friction_theoretical, friction_theoretical_bounds, spring)
 
 OPEN = 0
-
-
-@njit(cache=True)
-def _mean_over_length(front, length, starts, values):
-    """``consists.forces.common.mean_over_length`` for one vehicle."""
-    ns = starts.size
-    if ns == 0:
-        return 0.0
-    acc = 0.0
-    for k in range(ns):
-        span = np.inf if k == ns - 1 else starts[k + 1] - starts[k]
-        a = min(max(front - starts[k], 0.0), span)
-        b = min(max(front - length - starts[k], 0.0), span)
-        acc += (a - b) * values[k]
-    return acc / length
-
-
-@njit(cache=True)
-def _throttle(seg, q, t):
-    """``Schedule.value``: the current segment's level at ``t``, within [0, 1]."""
-    c = seg[q, 1] + (seg[q, 2] * (t - seg[q, 0]) if seg[q, 2] != 0.0 else 0.0)
-    return min(max(c, 0.0), 1.0)
 
 
 @njit(cache=True, inline="always")
@@ -187,49 +173,39 @@ def evaluate(t, y, P, D):
     for i in range(n):
         fb = 0.0
         if ext_pos[0] >= 0:  # running resistance (consists/forces/resistance.py)
-            f = -np.tanh(v[i] / V_REG_MPS) * res[i, 0] - (res[i, 1] + res[i, 2] * abs(v[i])) * v[i]
+            f = running_resistance(res[i, 0], res[i, 1], res[i, 2], v[i])
             Pext[ext_pos[0]] += f * v[i]
             fb += f
         if ext_pos[2] >= 0:  # grade (consists/forces/grade.py)
-            f = -gr[i, 0] * _mean_over_length(gr_off + x[i], gr[i, 1], gr_starts, gr_vals)
+            f = grade_force(gr[i, 0], gr[i, 1], gr_off + x[i], gr_starts, gr_vals)
             Pext[ext_pos[2]] += f * v[i]
             fb += f
         if ext_pos[3] >= 0:  # curve resistance (consists/forces/curvature.py)
-            f = -cu[i, 0] * _mean_over_length(cu_off + x[i], cu[i, 1], cu_starts, cu_vals) * np.tanh(v[i] / V_REG_MPS)
+            f = curve_resistance(cu[i, 0], cu[i, 1], cu_off + x[i], cu_starts, cu_vals, v[i])
             Pext[ext_pos[3]] += f * v[i]
             fb += f
         Fext[i] = fb
     cap0 = np.zeros(nb)
+    l0 = br_par[:, 1]
+    p_cyl = y[cyl0:]  # the brake cylinders' pressures (none without a pneumatic pipe)
     for b in range(nb):  # pneumatic brakes (consists/forces/pneumatic.py)
         i = br_body[b]
-        lv = br_par[b, 1]
-        for r in range(ra.shape[0]):
-            lv += rd[r, b] * min(max((t - ra[r, b]) / rT[r, b], 0.0), 1.0)
-        if br_air[b] >= 0:  # on a pneumatic pipe: the cylinder's pressure over its full-application pressure
-            lv = y[cyl0 + br_air[b]] / a_dp[br_air[b], D_PMAX]
-        lv = min(max(lv, 0.0), 1.0)
-        full = br_par[b, 0]
-        mu_v = 1.0
-        if br_mu[b, 1] > 0:
-            mu_v = interp(mu_x, mu_y, br_mu[b, 0], br_mu[b, 1], abs(v[i]))
-        cap0[b] = lv * (full * br_par[b, 3])
+        lv = brake_level(b, t, l0, ra, rd, rT, br_air, p_cyl, a_dp)
+        cap0[b] = brake_capacity(lv, br_par[b, 0], br_par[b, 3])
         if not held[b]:
-            f = -bdir[b] * (lv * (full * mu_v))
+            f = brake_force(bdir[b], brake_capacity(lv, br_par[b, 0], shoe_friction(b, br_mu, mu_x, mu_y, abs(v[i]))))
             Fext[i] += f
             Pext[ext_pos[1]] += f * v[i]
     for q in range(tr_body.size):  # traction (consists/forces/traction.py)
         i = tr_body[q]
-        va = abs(v[i])
-        c = _throttle(tr_seg, q, t)
-        f = interp(cx, cy, tr_tab[q, 0], tr_tab[q, 1], va)
-        p_lim = tr_par[q, 0] / max(va, 1e-9) if np.isfinite(tr_par[q, 0]) else np.inf
-        f = min(c * min(f, p_lim), tr_par[q, 1])
+        c = schedule_value(tr_seg[q, 0], tr_seg[q, 1], tr_seg[q, 2], t)
+        f = tractive_effort(c, abs(v[i]), tr_par[q, 0], tr_par[q, 1], cx, cy, tr_tab[q, 0], tr_tab[q, 1])
         Fext[i] += f
         Pext[ext_pos[4]] += f * v[i]
     for q in range(db_body.size):  # dynamic brake (consists/forces/dynamic_brake.py)
         i = db_body[q]
-        c = _throttle(db_seg, q, t)
-        f = -c * interp(cx, cy, db_tab[q, 0], db_tab[q, 1], abs(v[i])) * np.tanh(v[i] / V_REG_MPS)
+        c = schedule_value(db_seg[q, 0], db_seg[q, 1], db_seg[q, 2], t)
+        f = dynamic_brake_force(c, v[i], cx, cy, db_tab[q, 0], db_tab[q, 1])
         Fext[i] += f
         Pext[ext_pos[5]] += f * v[i]
     for q in range(fz_j.size):  # locked connections closing a cycle through the ground: frozen force
@@ -267,12 +243,9 @@ def evaluate(t, y, P, D):
             blo, bhi = friction_theoretical_bounds(i, iu[i], pf)
             g[ik[i, 3]] = fm - bhi
             g[ik[i, 3] + 1] = blo - fm
-    for b in range(nb):
+    for b in range(nb):  # the brakes' slip and stop guards (consists/forces/pneumatic.py)
         i = br_body[b]
-        if held[b]:
-            g[n_conn_guards + b] = abs(reaction[i]) - cap0[b] - br_par[b, 2]
-        else:
-            g[n_conn_guards + b] = -v[i] * bdir[b] - V_EPS_MPS
+        g[n_conn_guards + b] = brake_guard(held[b], reaction[i], cap0[b], br_par[b, 2], v[i], bdir[b])
     dy = np.empty(ny)
     dy[:n] = v
     dy[n:2 * n] = a
@@ -303,7 +276,7 @@ def guard_values(y, cand, P, D):
             b = flat - n_conn_guards
             if b >= br_body.size or held[b]:  # (a brake pipe's valve: from the full evaluation)
                 return out, False
-            out[q] = -y[n + br_body[b]] * bdir[b] - V_EPS_MPS
+            out[q] = brake_guard(False, 0.0, 0.0, 0.0, y[n + br_body[b]], bdir[b])
             continue
         i, c = gmap[flat, 0], gmap[flat, 1]
         j = ik[i, 1] if i >= 0 else flat // 2

@@ -216,8 +216,9 @@ def track_peaks(t, S, d, side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke):
                 stroke[j] = u
 
 
-PEAK_NEAR = 0.7  # consists.integrator.Integrator.PEAK_NEAR
-STOP, YIELD, HANDOVER, CASCADE, NO_TRANSITION = 0, 1, 2, 3, 4  # why advance returned
+PEAK_NEAR = _ref.Integrator.PEAK_NEAR
+STOP, YIELD, HANDOVER, CASCADE = _ref.STOP, _ref.YIELD, _ref.HANDOVER, _ref.CASCADE  # why advance returned
+NO_TRANSITION = 4
 
 
 @njit(cache=True)
