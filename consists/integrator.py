@@ -429,15 +429,20 @@ class Integrator:
         peak is updated from that connection alone at its own instant, and a recorder is sent a whole
         sample only where a peak rose (so the recorded series holds every peak)."""
         thetas = list(self._rate_peak_samples(t0, y0, K, h, aux0, aux1, theta_end))
-        J, th = self._flip_thetas(y0, K, h, aux0, aux1, theta_end)
-        raised = self._flip_peaks(t0, y0, K, h, J, th, theta_end) if J.size else []
+        if self.sys.kernel is not None:  # the compiled loop's own flip peaks
+            peaks = (self._peak_c, self._t_c, self._peak_t, self._t_t, self._stroke)
+            raised = self.sys.kernel.flip_peaks(t0, y0, K, h, aux0, aux1, theta_end, peaks)
+        else:
+            J, th = self._flip_thetas(y0, K, h, aux0, aux1, theta_end)
+            raised = self._flip_peaks(t0, y0, K, h, J, th, theta_end) if J.size else []
         record = raised if self._listening else []  # for the recorder only: peaks do not depend on one
         if len(thetas) or len(record):
             self._sample_at(t0, y0, K, h, thetas, theta_end, record)
 
     def _flip_thetas(self, y0, K, h, aux0: Aux, aux1: Aux, theta_end):
         """The compliant connections near their peak whose stroke rate changes sign inside the step, and
-        the fraction of the step at which it does (bisection on the dense output of their speeds)."""
+        the fraction of the step at which it does (bisection on the dense output of their speeds). The
+        reference path's; a compiled kernel has its own (``solver.flip_peaks``)."""
         s = self.sys
         none = np.zeros(0, dtype=np.int64), np.zeros(0)
         flip = (aux0.dd * aux1.dd < 0) & ~aux0.rigid & ~aux1.rigid
@@ -451,8 +456,6 @@ class Integrator:
         rows = np.concatenate([n + s.rear[J], n + s.front[J]])
         Q = K[:, rows].T @ _P  # dense output of the speeds involved only
         y0r = y0[rows]
-        if s.kernel is not None:
-            return J, s.kernel.flip_thetas(y0r, Q, h, aux0.dd[J], theta_end, J.size)
 
         def rate(theta):
             p = np.stack([theta, theta**2, theta**3, theta**4], axis=1)
@@ -481,14 +484,11 @@ class Integrator:
         J, th = J[keep], th[keep]
         if J.size == 0:
             return th
-        if s.kernel is not None:
-            S, d = s.kernel.forces_at(y0, K, h, th, J)
-        else:  # the reference path: a train evaluation per distinct instant
-            S, d = np.empty(J.size), np.empty(J.size)
-            for u in np.unique(th):
-                at = th == u
-                _, aux_m = self._eval(t0 + u * h, self._dense(y0, K, h, u))
-                S[at], d[at] = aux_m.S[J[at]], aux_m.d[J[at]]
+        S, d = np.empty(J.size), np.empty(J.size)  # a train evaluation per distinct instant
+        for u in np.unique(th):
+            at = th == u
+            _, aux_m = self._eval(t0 + u * h, self._dense(y0, K, h, u))
+            S[at], d[at] = aux_m.S[J[at]], aux_m.d[J[at]]
         t = t0 + th * h
         up_c, up_t = S > self._peak_c[J], -S > self._peak_t[J]
         self._peak_c[J[up_c]], self._t_c[J[up_c]] = S[up_c], t[up_c]

@@ -103,6 +103,6 @@ def warm_up() -> float:
     y = system.initial_y()
     K = np.zeros((7, y.size))
     k.dense(y, K, 1e-3, 0.5)
-    k.flip_thetas(np.zeros(2), np.zeros((2, 4)), 1e-3, np.ones(1), 1.0, 1)
+    k.flip_peaks(0.0, y, K, 1e-3, *(k.evaluate(0.0, y)[1],) * 2, 1.0, (np.zeros(system.m),) * 5)
     k.forces_at(y, K, 1e-3, np.full(1, 0.5), np.zeros(1, dtype=np.int64))
     return time.perf_counter() - t0

@@ -15,7 +15,7 @@ from drawbar.consists.recorder import Event
 from .elements import FRICTION_THEORETICAL
 from .lower import air_dynamic, guard_map, schedule_segments
 from .rhs import evaluate as _evaluate
-from .solver import A, B, C, E, PD, advance, dense, flip_thetas, forces_at, locate, step, track_peaks
+from .solver import A, B, C, E, PD, advance, dense, flip_peaks, forces_at, locate, step, track_peaks
 from .solver import CASCADE, HANDOVER, NO_TRANSITION, STOP, YIELD  # noqa: F401  (re-exported: why advance returned)
 
 
@@ -157,8 +157,12 @@ class CompiledSystem:
         return dense(y0, K, h, theta, PD)
 
     @_interruptible
-    def flip_thetas(self, y0r, Q, h, fa, theta_end, nj):
-        return flip_thetas(y0r, Q, h, fa, theta_end, nj)
+    def flip_peaks(self, t0, y0, K, h, aux0, aux1, theta_end, peaks):
+        """The peaks at the stroke-rate flips inside a step (``solver.flip_peaks``), updated in place;
+        returns the fractions of the step where one rose."""
+        self.sync()
+        return flip_peaks(y0, K, h, aux0.S, aux0.dd, aux0.rigid, aux1.S, aux1.dd, aux1.rigid, theta_end,
+                          self.sys.n, self.P, self.D, PD, *peaks, t0)
 
     @_interruptible
     def forces_at(self, y0, K, h, thetas, J):

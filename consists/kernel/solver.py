@@ -224,9 +224,10 @@ NO_TRANSITION = 4
 @njit(cache=True)
 def flip_peaks(y0, K, h, S0, dd0, rigid0, S1, dd1, rigid1, theta_end, n, P, D, PD,
                peak_c, t_c, peak_t, t_t, stroke, t0):
-    """``Integrator._flip_thetas`` and ``_flip_peaks`` in one: the compliant connections near their peak
-    whose stroke rate changes sign inside the step, each evaluated alone at its flip (rounded to 1e-6 of
-    the step), their peaks and gear travels updated in place."""
+    """The compliant connections near their peak (within ``1 - PEAK_NEAR`` of it) whose stroke rate
+    changes sign inside the step (``Integrator._peak_samples``), each evaluated alone at its flip
+    (bisection on the dense output of its speeds, rounded to 1e-6 of the step): their peaks and gear
+    travels updated in place. Returns the fractions of the step where a peak rose."""
     front, rear = P[8], P[9]
     off_c = P[12]
     side, off_t = D[1], D[2]
@@ -238,8 +239,9 @@ def flip_peaks(y0, K, h, S0, dd0, rigid0, S1, dd1, rigid1, theta_end, n, P, D, P
             if max(abs(S0[j]), abs(S1[j])) >= PEAK_NEAR * max(peak_c[j], peak_t[j]):
                 J[nj] = j
                 nj += 1
+    raised = np.zeros(0)
     if nj == 0:
-        return
+        return raised
     J = J[:nj]
     y0r = np.empty(2 * nj)
     Q = np.zeros((2 * nj, 4))
@@ -261,22 +263,26 @@ def flip_peaks(y0, K, h, S0, dd0, rigid0, S1, dd1, rigid1, theta_end, n, P, D, P
             J[keep], th[keep] = J[q], th[q]
             keep += 1
     if keep == 0:
-        return
+        return raised
     J, th = J[:keep], th[:keep]
     S, d = forces_at(y0, K, h, th, J, n, P, D, PD)
+    rose = np.zeros(keep, dtype=np.bool_)
     for q in range(keep):
         j = J[q]
         tq = t0 + th[q] * h
-        if S[q] > peak_c[j]:
+        up_c, up_t = S[q] > peak_c[j], -S[q] > peak_t[j]
+        if up_c:
             peak_c[j], t_c[j] = S[q], tq
-        if -S[q] > peak_t[j]:
+        if up_t:
             peak_t[j], t_t[j] = -S[q], tq
+        rose[q] = up_c or up_t
         sg = side[j]
         if sg != 0:
             off = off_c[j] if sg > 0 else -off_t[j]
             u = max(sg * (d[q] - off), 0.0)
             if u > stroke[j]:
                 stroke[j] = u
+    return th[rose]
 
 
 @njit(cache=True, error_model="numpy")

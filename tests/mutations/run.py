@@ -56,15 +56,10 @@ class Mutation:
 
 
 MUTATIONS = (
-    Mutation("kU_negated_both_paths", "kU -> -kU in friction_theoretical, both paths", (
-        Edit("buffers/friction_theoretical.py", "k = np.where(m == UNLOADING, self.kU, self.kL)",
-             "k = np.where(m == UNLOADING, -self.kU, self.kL)"),
-        Edit("consists/kernel/elements.py", "f = (kU if m == FT_UNLOADING else kL) * u",
-             "f = (-kU if m == FT_UNLOADING else kL) * u"),
-    ), ("tests/engine/test_verification.py", "tests/cases/test_case_physics.py")),
-    Mutation("kU_negated_numpy_only", "the same, numpy (reference) path only", (
-        Edit("buffers/friction_theoretical.py", "k = np.where(m == UNLOADING, self.kU, self.kL)",
-             "k = np.where(m == UNLOADING, -self.kU, self.kL)"),
+    # since issue 13 a model's force is written once (buffers/friction_theoretical.py), for both paths
+    Mutation("kU_negated", "kU -> -kU in friction_theoretical (its one implementation)", (
+        Edit("buffers/friction_theoretical.py", "f = (kU if m == UNLOADING else kL) * u",
+             "f = (-kU if m == UNLOADING else kL) * u"),
     ), ("tests/engine/test_verification.py", "tests/cases/test_case_physics.py")),
     Mutation("rotating_mass_dropped", "rotating_mass_factor dropped in the builder", (
         Edit("consists/builder.py", "inertial = mass * (1 + np.array([b.vt.rotating_mass_factor for b in bodies]))",
@@ -103,13 +98,16 @@ MUTATIONS = (
         Edit("consists/kernel/rhs.py", "i = buff_inst[j] if s > 0 else draft_inst[j]\n    if i < 0:\n        return 0.0, d",
              "i = buff_inst[j]\n    if i < 0:\n        return 0.0, d"),
     ), ("tests/engine/test_peak_samples.py", "tests/engine/test_verification.py")),
-    Mutation("flip_peak_time_at_step_start", "a flip's peak is dated at the start of its step", (
-        Edit("consists/integrator.py", "        t = t0 + th * h\n        up_c, up_t", "        t = t0 + 0.0 * th * h\n        up_c, up_t"),
+    Mutation("flip_peak_time_at_step_start", "a flip's peak is dated at the start of its step (compiled path)", (
+        Edit("consists/kernel/solver.py", "        tq = t0 + th[q] * h\n", "        tq = t0 + 0.0 * th[q] * h\n"),
     ), ("tests/engine/test_peak_samples.py", "tests/engine/test_verification.py")),
     Mutation("solid_release_while_compressing", "a solid theoretical friction gear released while compressing", (
-        Edit("buffers/friction_theoretical.py", "np.minimum(self.travel - u, -w - W_EPS_MPS)", "self.travel - u"),
-        Edit("consists/kernel/elements.py", "g0 = min(T - u, -w - W_EPS_MPS)", "g0 = T - u"),
+        Edit("buffers/friction_theoretical.py", "g0 = min(T - u, -w - W_EPS_MPS)", "g0 = T - u"),
     ), ("tests/engine/test_connections.py",)),
+    Mutation("kink_reset_wrong_guard", "the compiled loop resets a real friction gear as if its guard 0 fired", (
+        Edit("consists/kernel/solver.py", "code = friction_real_reset(pf, inst, 0, z, 0, col, oute[8][inst], tx, ty)",
+             "code = friction_real_reset(pf, inst, 0, z, 0, 0, oute[8][inst], tx, ty)"),
+    ), ("tests/engine/test_compiled_loop.py", "tests/engine/test_verification.py")),
 )
 
 
