@@ -13,10 +13,15 @@ from drawbar.buffers.friction_real import EVENT_KINDS as FRICTION_REAL_EVENTS
 from drawbar.consists.recorder import Event
 
 from .elements import FRICTION_THEORETICAL
-from .lower import air_dynamic, guard_map, schedule_segments
+from .lower import air_dynamic, guard_map, schedule_segments, side_instances
 from .rhs import evaluate as _evaluate
 from .solver import A, B, C, E, PD, advance, dense, flip_peaks, forces_at, locate, step, track_peaks
 from .solver import CASCADE, HANDOVER, NO_TRANSITION, STOP, YIELD  # noqa: F401  (re-exported: why advance returned)
+from .solver import SLACK_CLOSED_BUFF, SLACK_CLOSED_DRAFT, SLACK_OPENED
+
+# the event kinds advance logs by code: a real friction gear's, the connection wrapper's
+_EVENT_KINDS = {**FRICTION_REAL_EVENTS, SLACK_CLOSED_BUFF: "slack_closed_buff", SLACK_CLOSED_DRAFT: "slack_closed_draft",
+                SLACK_OPENED: "slack_opened"}
 
 
 def _interruptible(method):
@@ -87,6 +92,14 @@ class CompiledSystem:
         self._synced = None
         self.sync()
         self.gmap = guard_map(conns)
+        self.buff_inst, self.draft_inst = side_instances(conns)
+        # connections whose every gear is a real friction gear evaluated directly (kind code 1)
+        ik = P[4]
+        direct = np.ones(system.m, dtype=bool)
+        for inst in (self.buff_inst, self.draft_inst):
+            direct &= (inst < 0) | (ik[np.maximum(inst, 0), 0] == 1)
+        self._real_gears = direct
+        self._in_consist = np.array([k != "contact" for k in conns.contact_kind], dtype=bool)
         cap = 4096  # events of one advance call
         self._ev = (np.zeros(cap), np.zeros(cap, dtype=np.int64), np.zeros(cap, dtype=np.int64), np.zeros((cap, 3)))
 
@@ -177,23 +190,26 @@ class CompiledSystem:
         gears' modes changed by the compiled resets are copied back into their families."""
         self.sync()
         ev_t, ev_j, ev_code, ev_v = self._ev
+        conns = self.sys.conns
+        # the slack events advance may apply itself: a coupling (not faces that have not coupled yet) whose
+        # gears are real friction gears
+        slack_ok = self._real_gears & (self._in_consist | conns.coupled)
         r = advance(t, y, dy, aux.kernel_out, h, t_stop, t_end, opt.max_step_s, max_steps, err_scale, opt.rtol,
-                    opt.event_tol_s, opt.refine_peaks, self.gmap, self.sys.n, self.P, self.D, A, B, C, E, PD,
-                    *peaks, ev_t, ev_j, ev_code, ev_v)
+                    opt.event_tol_s, opt.refine_peaks, self.gmap, slack_ok, self.buff_inst, self.draft_inst,
+                    self.sys.n, self.P, self.D, A, B, C, E, PD, *peaks, ev_t, ev_j, ev_code, ev_v)
         why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1 = r
         events = []
-        if n_ev:
-            conns = self.sys.conns
+        if n_ev:  # the modes and sides it changed, back into the connection set
             for a, b, g in self._zs:
                 g.z[:] = self.z[a:b, : g.z.shape[1]]
+            np.copyto(conns.side, self._side)
             conns.version += 1
-            self._synced = (conns.version, *self._synced[1:])  # the kernel's arrays hold these modes already
             names = conns.names
             for q in range(n_ev):
                 if ev_code[q] == 0:
                     continue
                 j = int(ev_j[q])
-                events.append(Event(t=float(ev_t[q]), element=names[j], kind=FRICTION_REAL_EVENTS[int(ev_code[q])],
+                events.append(Event(t=float(ev_t[q]), element=names[j], kind=_EVENT_KINDS[int(ev_code[q])],
                                     values={"force_N": float(ev_v[q, 0]), "stroke_m": float(ev_v[q, 1]),
                                             "stroke_rate_mps": float(ev_v[q, 2])}))
         if why == NO_TRANSITION:

@@ -233,7 +233,20 @@ def lower(system):
     gr = profile(2, "mg", "grade")
     cu = profile(3, "mgk", "curvature")
     x0d = (system.x0[system.rear] - system.x0[system.front]).astype(float)
-    buff_inst = np.full(m, -1, dtype=np.int64)  # the instance serving each side of each connection
+    buff_inst, draft_inst = side_instances(conns)
+    gmap = guard_map(conns)
+    P = (n, m, system.ny, conns.n_guards, ik, pf, tx, ty, system.front.astype(np.int64),
+         system.rear.astype(np.int64), x0d, conns.scale.astype(float), conns.off_c.astype(float),
+         conns.has_buff.copy(), system.minv.astype(float), ext_pos, res, br_body, br_par, br_mu,
+         mu_x, mu_y, ra, rd, rT, *gr, *cu, gmap, buff_inst, draft_inst,
+         tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy, *air_tables(found.get(1), system.q0))
+    return P, ""
+
+
+def side_instances(conns) -> tuple[np.ndarray, np.ndarray]:
+    """The instance serving the buff and the draft side of each connection (-1: none)."""
+    m = conns.m
+    buff_inst = np.full(m, -1, dtype=np.int64)
     draft_inst = np.full(m, -1, dtype=np.int64)
     first = {}
     start = 0
@@ -245,13 +258,7 @@ def lower(system):
             buff_inst[j] = first[conns.buff_ref[j][0]] + conns.buff_ref[j][1]
         if conns.draft_ref[j] is not None:
             draft_inst[j] = first[conns.draft_ref[j][0]] + conns.draft_ref[j][1]
-    gmap = guard_map(conns)
-    P = (n, m, system.ny, conns.n_guards, ik, pf, tx, ty, system.front.astype(np.int64),
-         system.rear.astype(np.int64), x0d, conns.scale.astype(float), conns.off_c.astype(float),
-         conns.has_buff.copy(), system.minv.astype(float), ext_pos, res, br_body, br_par, br_mu,
-         mu_x, mu_y, ra, rd, rT, *gr, *cu, gmap, buff_inst, draft_inst,
-         tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy, *air_tables(found.get(1), system.q0))
-    return P, ""
+    return buff_inst, draft_inst
 
 
 def guard_map(conns) -> np.ndarray:

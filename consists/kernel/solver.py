@@ -199,26 +199,35 @@ def forces_at(y0, K, h, thetas, J, n, P, D, PD):
     return S, d
 
 
+@njit(cache=True, inline="always")
+def _raise_peak(j, S, d, t, side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke):
+    """Connection ``j`` at force ``S`` and stroke ``d`` at time ``t``: its largest compression and tension
+    with their times, and its largest gear travel (``ConnectionSet.gear_stroke``); True if a peak rose."""
+    up_c, up_t = S > peak_c[j], -S > peak_t[j]
+    if up_c:
+        peak_c[j], t_c[j] = S, t
+    if up_t:
+        peak_t[j], t_t[j] = -S, t
+    s = side[j]
+    if s != 0:
+        off = off_c[j] if s > 0 else -off_t[j]
+        u = max(s * (d - off), 0.0)
+        if u > stroke[j]:
+            stroke[j] = u
+    return up_c or up_t
+
+
 @njit(cache=True)
 def track_peaks(t, S, d, side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke):
-    """Largest compression and tension of every connection with their times, and the largest gear
-    travel (``ConnectionSet.gear_stroke``), updated in place from one sample."""
+    """The peaks and gear travels of every connection, updated in place from one sample."""
     for j in range(S.size):
-        if S[j] > peak_c[j]:
-            peak_c[j], t_c[j] = S[j], t
-        if -S[j] > peak_t[j]:
-            peak_t[j], t_t[j] = -S[j], t
-        s = side[j]
-        if s != 0:
-            off = off_c[j] if s > 0 else -off_t[j]
-            u = max(s * (d[j] - off), 0.0)
-            if u > stroke[j]:
-                stroke[j] = u
+        _raise_peak(j, S[j], d[j], t, side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke)
 
 
 PEAK_NEAR = _ref.Integrator.PEAK_NEAR
 STOP, YIELD, HANDOVER, CASCADE = _ref.STOP, _ref.YIELD, _ref.HANDOVER, _ref.CASCADE  # why advance returned
 NO_TRANSITION = 4
+SLACK_CLOSED_BUFF, SLACK_CLOSED_DRAFT, SLACK_OPENED = 101, 102, 103  # advance's event codes of the wrapper
 
 
 @njit(cache=True)
@@ -268,30 +277,21 @@ def flip_peaks(y0, K, h, S0, dd0, rigid0, S1, dd1, rigid1, theta_end, n, P, D, P
     S, d = forces_at(y0, K, h, th, J, n, P, D, PD)
     rose = np.zeros(keep, dtype=np.bool_)
     for q in range(keep):
-        j = J[q]
         tq = t0 + th[q] * h
-        up_c, up_t = S[q] > peak_c[j], -S[q] > peak_t[j]
-        if up_c:
-            peak_c[j], t_c[j] = S[q], tq
-        if up_t:
-            peak_t[j], t_t[j] = -S[q], tq
-        rose[q] = up_c or up_t
-        sg = side[j]
-        if sg != 0:
-            off = off_c[j] if sg > 0 else -off_t[j]
-            u = max(sg * (d[q] - off), 0.0)
-            if u > stroke[j]:
-                stroke[j] = u
+        rose[q] = _raise_peak(J[q], S[q], d[q], tq, side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke)
     return th[rose]
 
 
 @njit(cache=True, error_model="numpy")
 def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, event_tol, refine,
-            gmap, n, P, D, A, B, C, E, PD, peak_c, t_c, peak_t, t_t, stroke, ev_t, ev_j, ev_code, ev_v):
+            gmap, slack_ok, buff_inst, draft_inst, n, P, D, A, B, C, E, PD, peak_c, t_c, peak_t, t_t, stroke,
+            ev_t, ev_j, ev_code, ev_v):
     """Steps of ``Integrator.run`` without returning to Python, while every event is a kink of a real
-    friction gear (continuous force: ``friction_real`` reversals and returns onto a curve, bottoming).
-    Each step: Dormand-Prince step and error control, flip peaks, peak tracking; at a kink: location,
-    the gear's reset (``buffers.friction_real.friction_real_reset``), one evaluation at the event.
+    friction gear (continuous force: ``friction_real`` reversals and returns onto a curve, bottoming)
+    or the slack of a coupling whose gears are real friction gears (``slack_ok``) closing or opening.
+    Each step: Dormand-Prince step and error control, flip peaks, peak tracking; at an event: location,
+    the reset (``buffers.friction_real.friction_real_reset``; the connection wrapper's side, the gear
+    engaged from its initial state), one evaluation at the event.
 
     ``out``: the evaluation at ``(t, y)``. Returns ``(why, t, y, dy, evaluation at (t, y), h, events,
     steps, rejected, evaluations, y1, K, err, evaluation at y1)``: ``why`` is ``STOP`` at ``t_stop`` (a
@@ -302,7 +302,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
     a reset (the caller settles at ``t``, then samples), ``NO_TRANSITION`` (a guard fired that its mode
     has no transition for: a model error)."""
     ik, pf, tx, ty = P[4], P[5], P[6], P[7]
-    z = D[0]
+    z, side = D[0], D[1]
     track_side, off_c, off_t = D[1], P[12], D[2]
     cap = ev_t.size
     n_ev = 0
@@ -339,8 +339,11 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
         for q in range(g.size):
             if g[q] <= 0 and g1[q] > 0:
                 nc += 1
-                inst = gmap[q, 0] if q < gmap.shape[0] else -1
-                if inst < 0 or ik[inst, 0] != 1:  # not a friction_real instance (kind code 1)
+                if q >= gmap.shape[0]:  # an external force's guard
+                    kinks = False
+                elif gmap[q, 0] < 0:  # the connection wrapper's (slack) guard
+                    kinks = kinks and slack_ok[q // 2]
+                elif ik[gmap[q, 0], 0] != 1:  # not a friction_real instance (kind code 1)
                     kinks = False
         if nc > 0 and not kinks:
             return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1
@@ -359,16 +362,26 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                            peak_c, t_c, peak_t, t_t, stroke, t)
             te = t + th * h
             track_peaks(te, oute[1], oute[2], track_side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke)
-            done = np.zeros(ik.shape[0], dtype=np.bool_)
+            done = np.zeros(side.size, dtype=np.bool_)
             for q in range(nc):
                 if not fired[q]:
                     continue
                 inst, col = gmap[cand[q], 0], gmap[cand[q], 1]
-                if done[inst]:
-                    continue  # one reset per element per pass: the cascade check below sees the rest
-                done[inst] = True
-                code = friction_real_reset(pf, inst, 0, z, 0, col, oute[8][inst], tx, ty)
-                j = ik[inst, 1]
+                j = cand[q] // 2 if inst < 0 else ik[inst, 1]
+                if done[j]:
+                    continue  # one reset per connection per pass: the cascade check below sees the rest
+                done[j] = True
+                if inst >= 0:
+                    code = friction_real_reset(pf, inst, 0, z, 0, col, oute[8][inst], tx, ty)
+                elif side[j] == 0:  # the slack closes: that side's gear engages from its initial state
+                    side[j] = 1 if col == 0 else -1
+                    e = buff_inst[j] if col == 0 else draft_inst[j]
+                    z[e, 0] = 4.0 if pf[e, 4] > 0 else 0.0  # friction_real.BLEND or LOADING
+                    z[e, 1] = z[e, 2] = z[e, 3] = 0.0
+                    code = SLACK_CLOSED_BUFF if col == 0 else SLACK_CLOSED_DRAFT
+                else:
+                    side[j] = 0
+                    code = SLACK_OPENED
                 ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = te, j, code
                 ev_v[n_ev, 0], ev_v[n_ev, 1], ev_v[n_ev, 2] = oute[1][j], oute[2][j], oute[3][j]
                 n_ev += 1
