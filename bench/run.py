@@ -178,6 +178,7 @@ def _counts(result) -> dict:
 
 def bench_pb1(quick: bool) -> dict:
     doc = pb1_doc(quick)
+    _run(pb1_doc(True))  # a short run of the same kind first: first-use costs of this process out of the timing
     result, system, wall, paths = _both_paths(doc)
     loops = _loops(doc, result, wall)
     t_base = 0.5 if quick else 2.0
@@ -200,6 +201,7 @@ def bench_pb1(quick: bool) -> dict:
 
 def bench_pb2(quick: bool) -> dict:
     doc = pb2_doc(quick)
+    _run(pb2_doc(True))  # first-use costs of this process out of the timing
     result, system, wall, paths = _both_paths(doc)
     loops = _loops(doc, result, wall)
     t_base = result.t_end_s

@@ -80,12 +80,15 @@ def compiled_available() -> bool:
 
 def warm_up() -> float:
     """Load (or, on a machine without numba's cache yet, compile) the compiled functions by running a
-    tiny two-car impact on the compiled path; returns the seconds it took. Every train lowers to the
-    same argument types, so this covers every later run of the process."""
+    tiny two-car impact on the compiled path, both integration loops, then the element models' own
+    functions (force, guards, reset) and the reference path once; returns the seconds it took. Every
+    train lowers to the same argument types, so this covers every later run of the process."""
     import time
 
+    from drawbar.buffers.jit import KernelFamily
     from drawbar.consists.builder import build
     from drawbar.consists.integrator import Integrator, SolverOptions
+    from drawbar.consists.registry import models
     from drawbar.consists.scenario import validate
 
     t0 = time.perf_counter()
@@ -95,9 +98,12 @@ def warm_up() -> float:
         "consists": [{"name": "a", "vehicles": ["car"]}, {"name": "b", "vehicles": ["car"], "speed_kmh": 5.0, "gap_m": 0.01}],
         "forces": {"resistance": {"car": {"A_N": 500.0, "B_N_per_mps": 10.0, "C_N_per_mps2": 1.0}}},
     }
-    system, _ = build(validate(doc))
-    attach(system, "compiled")
-    Integrator(system, SolverOptions()).run(doc["run"]["t_end_s"])
+    for loop in (True, False):
+        system, _ = build(validate(doc))
+        attach(system, "compiled")
+        integrator = Integrator(system, SolverOptions())
+        integrator.compiled_loop = loop
+        integrator.run(doc["run"]["t_end_s"])
     # the helpers a short run may not reach (called from Python with these argument types)
     k = system.kernel
     y = system.initial_y()
@@ -105,4 +111,15 @@ def warm_up() -> float:
     k.dense(y, K, 1e-3, 0.5)
     k.flip_peaks(0.0, y, K, 1e-3, *(k.evaluate(0.0, y)[1],) * 2, 1.0, (np.zeros(system.m),) * 5)
     k.forces_at(y, K, 1e-3, np.full(1, 0.5), np.zeros(1, dtype=np.int64))
+    system.kernel = None  # the reference path: the external forces' own loops
+    system.guards(system.evaluate(0.0, y)[1])
+    for cls in models().values():  # each model's own compiled loop over its instances, and its reset
+        if issubclass(cls, KernelFamily):
+            e = cls(cls.examples())
+            z = e.initial_state()
+            u = np.full(e.n, 1e-3)
+            e.guards(u, u, e.force(u, u, z), z)
+    fr = models()["friction_real"]
+    e = fr(fr.examples())
+    e.reset(0, 0, 1e-3, 0.0, 0.0, e.initial_state())
     return time.perf_counter() - t0
