@@ -67,3 +67,30 @@ def test_the_compiled_loop_takes_the_same_steps(name):
     kinds = {e.kind for e in fast.events}
     if min_share > 0:
         assert {"reversal", "on_loading", "on_unloading"} <= kinds, kinds
+
+
+@pytest.mark.parametrize("kL,kU", [(20e6, 5e6), (25.7e6, 2.85e6)])
+def test_v2_through_the_compiled_loop(kL, kU):
+    """V2 of docs/verification.md, run by the compiled loop itself (no recorder): a real-characteristic
+    gear with linear loading ``kL u`` and unloading ``kU u`` curves and a locked line 5,000 times
+    stiffer than ``kL`` (the transition stores ``F^2 / (2 K_lock)``, 2e-4 of the peak's energy), so the
+    closed forms of the theoretical gear hold to 0.1 %: peak ``v sqrt(kL mu)``, rebound ``v sqrt(kU/kL)``,
+    dissipated ``(1 - kU/kL) mu v^2 / 2``. Its reversal and return onto the unloading curve are reset in
+    compiled code."""
+    from tests.conftest import pair_doc
+
+    m1, m2, v = 80e3, 60e3, 2.0
+    T = 0.5
+    gear = {"model": "friction_real", "loading_stroke_m": [0.0, T], "loading_force_N": [0.0, kL * T],
+            "unloading_stroke_m": [0.0, T], "unloading_force_N": [0.0, kU * T], "k_lock_N_per_m": 1e11}
+    result = _run(pair_doc(gear, m1, m2, v, t_end=0.8), compiled_loop=True)
+    assert result.status == "complete", result.reason
+    assert result.counters["compiled_loop_steps"] >= 0.5 * result.counters["steps"]
+    mu = m1 * m2 / (m1 + m2)
+    assert result.stats[0].max_compression_N == pytest.approx(v * np.sqrt(kL * mu), rel=1e-3)
+    n = 2
+    vf = result.y[n : 2 * n]
+    assert vf[0] - vf[1] == pytest.approx(v * np.sqrt(kU / kL), rel=1e-3)
+    assert result.energy["dissipated_J"] == pytest.approx((1 - kU / kL) * mu * v**2 / 2, rel=1e-3)
+    assert abs(result.energy["balance_error_J"]) < 1e-6 * result.energy["initial_kinetic_J"]
+    assert {"reversal", "on_unloading"} <= {e.kind for e in result.events}
