@@ -124,6 +124,22 @@ def friction_real_reset(pf, i, o, z, zo, k, u, tx, ty):
     return 0
 
 
+@njit(cache=True, inline="always")
+def friction_real_engage(pf, i, o, z, zo):
+    """Instance ``i`` unloaded at rest (its initial state, and a fresh contact): loading, or the
+    velocity blend, with no anchor and no bottoming force."""
+    z[i, zo] = BLEND if pf[i, o + 4] > 0 else LOADING
+    z[i, zo + 1] = z[i, zo + 2] = z[i, zo + 3] = 0.0
+
+
+@njit(cache=True)
+def _initial(pf, n):
+    z = np.empty((n, 4))
+    for i in range(n):
+        friction_real_engage(pf, i, 0, z, 0)
+    return z
+
+
 @njit(cache=True)
 def _reset(pf, i, z, k, u, tx, ty):
     return friction_real_reset(pf, i, 0, z, 0, k, u, tx, ty)
@@ -262,9 +278,7 @@ class FrictionReal(KernelFamily, Element):
         self.fL_T = self.FL(self.T)
 
     def initial_state(self):
-        z = np.zeros((self.n, self.n_state))
-        z[:, 0] = np.where(self.blend, BLEND, LOADING)
-        return z
+        return _initial(self.kernel_arrays()[0], self.n)
 
     def block(self, i: int, tabs) -> list[float]:
         """Kernel parameters of instance ``i``: kind, ``T, K_lock, k_solid, blend, v_l, v_u, c, gain,

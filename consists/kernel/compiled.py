@@ -12,7 +12,7 @@ from drawbar.consists.system import Aux, TrainSystem
 from drawbar.buffers.friction_real import EVENT_KINDS as FRICTION_REAL_EVENTS
 from drawbar.consists.recorder import Event
 
-from .elements import FRICTION_THEORETICAL
+from .elements import FRICTION_REAL, FRICTION_THEORETICAL
 from .lower import air_dynamic, guard_map, schedule_segments, side_instances
 from .rhs import evaluate as _evaluate
 from .solver import A, B, C, E, PD, advance, dense, flip_peaks, forces_at, locate, step, track_peaks
@@ -93,11 +93,11 @@ class CompiledSystem:
         self.sync()
         self.gmap = guard_map(conns)
         self.buff_inst, self.draft_inst = side_instances(conns)
-        # connections whose every gear is a real friction gear evaluated directly (kind code 1)
+        # connections whose every gear is a real friction gear evaluated directly (not a part of a tree)
         ik = P[4]
         direct = np.ones(system.m, dtype=bool)
         for inst in (self.buff_inst, self.draft_inst):
-            direct &= (inst < 0) | (ik[np.maximum(inst, 0), 0] == 1)
+            direct &= (inst < 0) | (ik[np.maximum(inst, 0), 0] == FRICTION_REAL)
         self._real_gears = direct
         self._in_consist = np.array([k != "contact" for k in conns.contact_kind], dtype=bool)
         cap = 4096  # events of one advance call

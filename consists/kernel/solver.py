@@ -11,7 +11,7 @@ from numba import njit
 
 from drawbar.consists import integrator as _ref
 
-from drawbar.buffers.friction_real import friction_real_reset
+from drawbar.buffers.friction_real import FRICTION_REAL, friction_real_engage, friction_real_reset
 
 from .rhs import connection_force, evaluate, guard_values
 
@@ -343,7 +343,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                     kinks = False
                 elif gmap[q, 0] < 0:  # the connection wrapper's (slack) guard
                     kinks = kinks and slack_ok[q // 2]
-                elif ik[gmap[q, 0], 0] != 1:  # not a friction_real instance (kind code 1)
+                elif ik[gmap[q, 0], 0] != FRICTION_REAL:  # not a friction_real gear evaluated directly
                     kinks = False
         if nc > 0 and not kinks:
             return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1
@@ -375,9 +375,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                     code = friction_real_reset(pf, inst, 0, z, 0, col, oute[8][inst], tx, ty)
                 elif side[j] == 0:  # the slack closes: that side's gear engages from its initial state
                     side[j] = 1 if col == 0 else -1
-                    e = buff_inst[j] if col == 0 else draft_inst[j]
-                    z[e, 0] = 4.0 if pf[e, 4] > 0 else 0.0  # friction_real.BLEND or LOADING
-                    z[e, 1] = z[e, 2] = z[e, 3] = 0.0
+                    friction_real_engage(pf, buff_inst[j] if col == 0 else draft_inst[j], 0, z, 0)
                     code = SLACK_CLOSED_BUFF if col == 0 else SLACK_CLOSED_DRAFT
                 else:
                     side[j] = 0
