@@ -181,6 +181,13 @@ class Element(ABC):
     def reset(self, i: int, k: int, u: float, w: float, f: float, z: np.ndarray) -> str:
         """Apply the mode switch of guard ``k`` to instance ``i`` (edit ``z[i]``); return the event kind."""
 
+    def kink(self, i: int, k: int, z: np.ndarray) -> bool:
+        """Guard ``k`` of instance ``i`` (in its present mode ``z[i]``) marks a kink, not a jump: the
+        force is continuous there and the reset only relabels the mode, the force beyond it being the
+        same function of the state. The integrator then locates the event and logs it without ending
+        the step (docs/architecture.md, "Kinks and jumps"). Default False: every event restarts."""
+        return False
+
     @abstractmethod
     def stored(self, u: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Recoverable elastic energy (J)."""

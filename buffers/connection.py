@@ -207,6 +207,15 @@ class ConnectionSet:
         key, i, _ = self.owner(flat)
         return i if key == "" else int(self.groups[key].conn[i])
 
+    def is_kink(self, flat: int) -> bool:
+        """Guard ``flat`` is an element's kink (:meth:`buffers.base.Element.kink`); the wrapper's slack
+        guards are not (the engaged side changes)."""
+        key, i, k = self.owner(flat)
+        if key == "":
+            return False
+        g = self.groups[key]
+        return g.elem.kink(i, k, g.z)
+
     def reset(self, flat: int, d, dd, S, cache) -> tuple[int, str]:
         """Apply the event behind guard ``flat``; return (connection index, event kind)."""
         self.version += 1  # states change: cached geometry is stale

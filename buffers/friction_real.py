@@ -50,14 +50,20 @@ def friction_real(pf, i, o, z, zo, u, w, tx, ty, g, go, active):
     fl = table(tx, ty, int(pf[i, o + 10]), int(pf[i, o + 11]), ue)
     fu = table(tx, ty, int(pf[i, o + 12]), int(pf[i, o + 13]), ue)
     beyond = max(u - T, 0.0)
+    # locked stiffness: every mode is the K line of its anchor clamped between F_U and F_L (+ k_solid
+    # beyond the travel), so the returns onto a curve and bottoming only relabel the mode (kinks: the
+    # force is the same function on both sides, friction_real_kink); only a reversal moves the anchor
+    ln = 0.0
     if m == LOADING:
-        fq = fl
+        fq = fl + ks * beyond
     elif m == UNLOADING:
         fq = fu
     elif m == TRANSITION:
-        fq = z[i, zo + 2] + K * (u - z[i, zo + 1])
+        ln = z[i, zo + 2] + K * (min(u, T) - z[i, zo + 1]) + ks * beyond
+        fq = max(fu, min(fl + ks * beyond, ln))
     elif m == SOLID and not blend:  # locked at the travel, elastic on both sides (k_solid beyond, K below)
-        fq = z[i, zo + 3] + ks * beyond + K * min(u - T, 0.0)
+        ln = z[i, zo + 3] + ks * beyond + K * min(u - T, 0.0)
+        fq = max(fu, ln)
     elif blend:
         fq = fu + (fl - fu) * smooth((w + vu) / (vl + vu)) + ks * beyond
     else:
@@ -73,9 +79,9 @@ def friction_real(pf, i, o, z, zo, u, w, tx, ty, g, go, active):
         elif m == UNLOADING:
             g0 = Kw
         elif m == TRANSITION:
-            g0, g1, g2 = min(fq - fl, Kw), min(fu - fq, -Kw), over
+            g0, g1, g2 = min(ln - fl, Kw), min(fu - ln, -Kw), over
         elif m == SOLID:
-            g0 = -over if blend else min(fu - fq, -Kw)
+            g0 = -over if blend else min(fu - ln, -Kw)
         elif m == BLEND:
             g1 = over
     g[go], g[go + 1], g[go + 2] = g0, g1, g2
@@ -125,6 +131,15 @@ def friction_real_reset(pf, i, o, z, zo, k, u, tx, ty):
 
 
 @njit(cache=True, inline="always")
+def friction_real_kink(pf, i, o, z, zo, k):
+    """Guard ``k`` of instance ``i`` in its present mode is a kink: its reset only relabels the mode and
+    the force on the far side is the same function of the state (:func:`friction_real`). Only a stroke
+    reversal on a curve (guard 0 of loading or unloading, locked stiffness) moves the anchor."""
+    m = z[i, zo]
+    return not (pf[i, o + 4] <= 0 and (m == LOADING or m == UNLOADING) and k == 0)
+
+
+@njit(cache=True, inline="always")
 def friction_real_engage(pf, i, o, z, zo):
     """Instance ``i`` unloaded at rest (its initial state, and a fresh contact): loading, or the
     velocity blend, with no anchor and no bottoming force."""
@@ -143,6 +158,11 @@ def _initial(pf, n):
 @njit(cache=True)
 def _reset(pf, i, z, k, u, tx, ty):
     return friction_real_reset(pf, i, 0, z, 0, k, u, tx, ty)
+
+
+@njit(cache=True)
+def _kink(pf, i, z, k):
+    return friction_real_kink(pf, i, 0, z, 0, k)
 
 
 @njit(cache=True)
@@ -295,6 +315,9 @@ class FrictionReal(KernelFamily, Element):
             raise RuntimeError(f"friction_real: no transition for mode {z[i, 0]} guard {k}")
         return EVENT_KINDS[code]
 
+    def kink(self, i, k, z):
+        return bool(_kink(self.kernel_arrays()[0], int(i), z, int(k)))
+
     def locked_stiffness_N_per_m(self):
         return self.K.copy()
 
@@ -306,15 +329,14 @@ class FrictionReal(KernelFamily, Element):
         f0_T = (1 - self.beta0) * self.FU(self.T) + self.beta0 * self.fL_T  # zero-rate force at the travel
         e_blend = ((1 - self.beta0) * self.FU.energy(ue) + self.beta0 * self.FL.energy(ue)
                    + (f0_T + 0.5 * self.ks * beyond) * beyond)
-        # locked stiffness: back along the K line to F_U, then along F_U
-        solid = m == SOLID
-        us = np.where(solid, np.minimum(np.maximum(u, 0.0), self.T), np.maximum(u, 0.0))
-        fq = np.select(
-            [m == LOADING, m == UNLOADING, m == TRANSITION, solid],
-            [self.FL(us), self.FU(us), z[:, 2] + self.K * (us - z[:, 1]), z[:, 3] + self.K * (us - self.T)],
-            0.0,
-        )
+        # locked stiffness: back along the K line to F_U, then along F_U; beyond the travel first back
+        # along k_solid to it (the force of friction_real at zero rate, clamped as it clamps)
+        us = np.minimum(np.maximum(u, 0.0), self.T)
+        fl, fu = self.FL(us), self.FU(us)
+        line = np.where(m == SOLID, z[:, 3] + self.K * (us - self.T), z[:, 2] + self.K * (us - z[:, 1]))
+        fq = np.select([m == LOADING, m == UNLOADING, m == TRANSITION, m == SOLID],
+                       [fl, fu, np.maximum(fu, np.minimum(fl, line)), np.maximum(fu, line)], 0.0)
         s = self.FU.meet_line(us, fq, self.K)
         e_line = self.FU.energy(s) + 0.5 * (fq + self.FU(s)) * (us - s)
-        e_line = e_line + np.where(solid, z[:, 3] * beyond + 0.5 * self.ks * beyond**2, 0.0)
+        e_line = e_line + np.where(m == UNLOADING, 0.0, fq * beyond + 0.5 * self.ks * beyond**2)
         return np.where(self.blend, e_blend, e_line)

@@ -51,6 +51,9 @@ _P = np.array(
 # why the compiled loop (consists.kernel.solver.advance) returned: at a stop, to yield, with a step handed
 # over, for a cascade to settle
 STOP, YIELD, HANDOVER, CASCADE = 0, 1, 2, 3
+# a step is kept whole across kinks only if no connection's force at its end moved by more than this
+# (relative, floor 1 N) when the modes were relabelled: a relabel must not change the force
+KINK_FORCE_RTOL = 1e-9
 
 
 class SimulationError(RuntimeError):
@@ -102,6 +105,7 @@ class RunResult:
 class Integrator:
     PEAK_NEAR = 0.7  # extra samples inside a step only where a force is within 30 % of its peak so far
     compiled_loop = True  # False: every step through Python even where the compiled loop could take it
+    kinks_whole = True  # False: a kink ends its step like any event (for comparisons)
     def __init__(self, system: TrainSystem, options: SolverOptions | None = None,
                  recorder: Recorder | None = None, progress=None):
         self.sys = system
@@ -126,6 +130,7 @@ class Integrator:
         self.n_steps = 0
         self.n_rejected = 0
         self.n_compiled_steps = 0  # of n_steps, those the compiled loop took
+        self.n_kinks_in_step = 0  # events that were kinks located inside a step kept whole
         self._storm_t0, self._storm_i0 = 0.0, 0
         self._deferred: list[Event] | None = None  # the events of the settle under way
         self._rate_dep = system.conns.rate_dependent()
@@ -337,8 +342,9 @@ class Integrator:
             raise SimulationError(f"{self.sys.body_names[i]} held at rest while moving at {aux.v[i]:.3g} m/s "
                                   f"at t = {aux.t:.6f} s (a model error)")
 
-    def _locate(self, t0, y0, K, h, g0, g1, cand):
-        """Earliest crossing among candidate guards on theta in (0, 1].
+    def _locate(self, t0, y0, K, h, g0, g1, cand, b_end=1.0):
+        """Earliest crossing among candidate guards on theta in (0, b_end] (``g1``: the guards at
+        ``b_end``, the step's end unless told).
 
         A vector Illinois (regula falsi) iteration: the trial point is the earliest secant root of the
         candidates that are positive at the right end; the bracket keeps 'no candidate crossed' at the
@@ -346,10 +352,10 @@ class Integrator:
         """
         s = self.sys
         if s.kernel is not None:
-            th, yb, aux_b, fired, n_eval = s.kernel.locate(t0, y0, K, h, g0, g1, cand, self.opt.event_tol_s / h)
+            th, yb, aux_b, fired, n_eval = s.kernel.locate(t0, y0, K, h, g0, g1, cand, self.opt.event_tol_s / h, b_end)
             self.n_eval += n_eval
             return th, yb, aux_b, fired
-        a, b = 0.0, 1.0
+        a, b = 0.0, b_end
         ga, gb = g0[cand].astype(float), g1[cand].astype(float)
         fa, fb = ga.copy(), gb.copy()  # Illinois-weighted end values
         tol = self.opt.event_tol_s / h
@@ -359,7 +365,7 @@ class Integrator:
         if np.any(ga >= 0):
             # a guard that sits on its boundary at the start of the step (a mode entered exactly there)
             # and rises: the crossing is at the start, probe just after it instead of iterating
-            m = min(tol, 0.5)
+            m = min(tol, 0.5 * b_end)
             ym = self._dense(y0, K, h, m)
             _, aux_m = self._eval(t0 + m * h, ym)
             gm = s.guards(aux_m)[cand]
@@ -560,10 +566,23 @@ class Integrator:
                 dy1 = K[6]
                 g1 = s.guards(aux1)
                 cand = np.flatnonzero((g <= 0) & (g1 > 0))
-                if cand.size:
-                    th, ye, aux_e, fired = self._locate(t, y, K, h, g, g1, cand)
-                    if opt.refine_peaks:
-                        self._peak_samples(t, y, K, h, aux, aux_e, th)
+                kept = (self._kinks_before(t, y, K, h, g, cand, 1.0, y1, aux1, True, aux)
+                        if cand.size and self.kinks_whole else None)
+                if kept is not None:
+                    t, y, (dy, aux, g) = t + h, y1, kept
+                elif cand.size:
+                    mixed = None
+                    if self.kinks_whole:  # kinks before the earliest other event: relabelled, the step ends there
+                        jumps = np.array([c for c in cand if not s.is_kink(int(c))], dtype=np.int64)
+                        if 0 < jumps.size < cand.size:
+                            th, ye, aux_e, fired = self._locate(t, y, K, h, g, g1, jumps)
+                            mixed = self._kinks_before(t, y, K, h, g, cand, th, ye, aux_e, False, aux)
+                            if mixed is not None:
+                                aux_e = mixed[1]
+                    if mixed is None:
+                        th, ye, aux_e, fired = self._locate(t, y, K, h, g, g1, cand)
+                        if opt.refine_peaks:
+                            self._peak_samples(t, y, K, h, aux, aux_e, th)
                     te = t + th * h
                     self._sample(ye, aux_e)
                     y = ye.copy()
@@ -579,7 +598,7 @@ class Integrator:
                 grow = min(5.0, 0.9 * max(err, 1e-10) ** -0.2)
                 # after an event the error estimate was of a step that ran past it in the old mode:
                 # it may shrink the next step, never grow it
-                h *= min(grow, 1.0) if cand.size else grow
+                h *= min(grow, 1.0) if cand.size and kept is None else grow
                 last_progress = self._report(t, t_end, last_progress)
         except SimulationError as exc:
             status, reason = "incomplete", str(exc)
@@ -588,6 +607,63 @@ class Integrator:
                 self._sample(y, aux)
         result = self._result(t, y, ke0, wall0, status, reason)
         return result
+
+    def _kinks_before(self, t, y, K, h, g0, cand, th_end, y_end, aux_end: Aux, whole: bool, aux0: Aux):
+        """The kinks (``Element.kink``) among the events ``cand`` of an accepted step that cross before
+        ``th_end`` (the step's end when ``whole``, else the earliest other event; ``aux_end``: the
+        evaluation there), kept inside the step: each located alone on the dense output, its reset (a
+        relabel) applied in time order. They stand if, evaluated again at ``th_end``, the forces are
+        unchanged (``KINK_FORCE_RTOL``) and no guard of a relabelled connection (when ``whole``: no guard
+        at all) is positive; at most one kink per connection, none on a connection with another event
+        before ``th_end``. Returns the new evaluation at ``th_end`` ``(dy, aux, g)``, or None with the
+        modes put back (the caller restarts at the earliest event). The compiled loop does the same
+        (``consists.kernel.solver.kinks_before``)."""
+        s = self.sys
+        g_end = s.guards(aux_end)
+        relabel, other, sel = set(), set(), []
+        for c in (int(c) for c in cand):
+            if g_end[c] <= 0:
+                continue  # crosses after th_end: the restart there sees it
+            owner = s.guard_owner(c)
+            if s.is_kink(c):
+                if owner in relabel or owner in other:
+                    return None
+                relabel.add(owner)
+                sel.append(c)
+            else:
+                if whole:
+                    return None
+                if owner[0] == "conn":
+                    if owner in relabel:
+                        return None
+                    other.add(owner)
+        if not sel:
+            return None
+        located = []
+        for c in sel:
+            th, _, aux_e, _ = self._locate(t, y, K, h, g0, g_end, np.array([c]), th_end)
+            located.append((th, c, aux_e))
+        located.sort(key=lambda r: r[0])  # stable: equal times in guard order
+        before = s.conns.snapshot()
+        done = [(t + th * h, *s.reset(c, aux_e), aux_e) for th, c, aux_e in located]
+        dy, aux = self._eval(t + th_end * h, y_end)
+        g = s.guards(aux)
+        positive = [int(q) for q in np.flatnonzero(g > 0)]
+        bad = [q for q in positive if whole or s.guard_owner(q) in relabel]
+        same = np.abs(aux.S - aux_end.S) <= KINK_FORCE_RTOL * np.maximum(np.abs(aux_end.S), 1.0)
+        if bad or not np.all(same) or any(kind is None for _, _, _, kind, _ in done):
+            s.conns.restore(before)
+            return None
+        if self.opt.refine_peaks:  # the flips up to th_end, in the modes that held there
+            after = s.conns.snapshot()
+            s.conns.restore(before)
+            self._peak_samples(t, y, K, h, aux0, aux_end, th_end)
+            s.conns.restore(after)
+        for te, name, j, kind, aux_e in done:
+            self._track_peaks(aux_e)
+            self._event(te, j, kind, aux_e, name=name)
+        self.n_kinks_in_step += len(done)
+        return dy, aux, g
 
     def _scheduled(self, t, y, dy, aux, g, t_stop, t_end):
         """A scheduled input change at ``t`` (the end of a step, also when an event was located there):
@@ -614,8 +690,9 @@ class Integrator:
         """Steps in the compiled loop (``consists.kernel.solver.advance``): its events logged, its
         counters added. Returns ``(why, t, y, dy, aux, h, taken)``."""
         peaks = (self._peak_c, self._t_c, self._peak_t, self._t_t, self._stroke)
-        why, t, y, dy, aux, h, events, steps, rejected, n_eval, taken = self.sys.kernel.advance(
-            t, y, dy, aux, h, t_stop, t_end, self.opt, self.err_scale, peaks)
+        why, t, y, dy, aux, h, events, steps, rejected, n_eval, taken, inside = self.sys.kernel.advance(
+            t, y, dy, aux, h, t_stop, t_end, self.opt, self.err_scale, peaks, self.kinks_whole)
+        self.n_kinks_in_step += inside
         self.n_steps += steps
         self.n_compiled_steps += steps
         self.n_rejected += rejected
@@ -671,6 +748,7 @@ class Integrator:
             status=status, reason=reason, t_end_s=t, wall_s=time.perf_counter() - wall0, y=y.copy(),
             stats=stats, events=self.events, energy=energy,
             counters={"steps": self.n_steps, "rejected": self.n_rejected, "evaluations": self.n_eval,
-                      "events": len(self.events), "compiled_loop_steps": self.n_compiled_steps},
+                      "events": len(self.events), "compiled_loop_steps": self.n_compiled_steps,
+                      "kinks_inside_steps": self.n_kinks_in_step},
             stored_J=stored, dissipated_J=dissipated, external_work_J=Wext.copy(),
         )

@@ -299,6 +299,10 @@ class TrainSystem:
             k -= fe.n_guards
         raise IndexError(flat)
 
+    def is_kink(self, flat: int) -> bool:
+        """Guard ``flat`` is a kink of a connection's element (external forces' events restart)."""
+        return flat < self.conns.n_guards and self.conns.is_kink(flat)
+
     def reset(self, flat: int, aux: Aux) -> tuple[str, int, str]:
         """Apply the event of guard ``flat``: (element name, connection index or -1, kind)."""
         if flat < self.conns.n_guards:

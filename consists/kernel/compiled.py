@@ -160,9 +160,10 @@ class CompiledSystem:
         return y1, K, err, self._aux(t + h, y1, out)
 
     @_interruptible
-    def locate(self, t0, y0, K, h, g0, g1, cand, tol):
+    def locate(self, t0, y0, K, h, g0, g1, cand, tol, b_end=1.0):
         self.sync()
-        th, yb, out, fired, n_eval = locate(t0, y0, K, h, g0, g1, cand.astype(np.int64), tol, self.P, self.D, PD)
+        th, yb, out, fired, n_eval = locate(t0, y0, K, h, g0, g1, cand.astype(np.int64), tol, self.P, self.D, PD,
+                                            b_end)
         return th, yb, self._aux(t0 + th * h, yb, out), cand[fired], n_eval
 
     @_interruptible
@@ -183,9 +184,9 @@ class CompiledSystem:
         return forces_at(y0, K, h, thetas, J, self.sys.n, self.P, self.D, PD)
 
     @_interruptible
-    def advance(self, t, y, dy, aux, h, t_stop, t_end, opt, err_scale, peaks, max_steps=2000):
+    def advance(self, t, y, dy, aux, h, t_stop, t_end, opt, err_scale, peaks, kinks_whole=True, max_steps=2000):
         """Steps in compiled code while every event is a real friction gear's kink (``solver.advance``):
-        ``(why, t, y, dy, aux, h, events, steps, rejected, evaluations, step)`` with ``step`` the
+        ``(why, t, y, dy, aux, h, events, steps, rejected, evaluations, step, kinks kept inside steps)`` with ``step`` the
         ``(y1, K, err, aux1)`` of a step handed over to the caller (``why == HANDOVER``), else None. The
         gears' modes changed by the compiled resets are copied back into their families."""
         self.sync()
@@ -195,9 +196,9 @@ class CompiledSystem:
         # gears are real friction gears
         slack_ok = self._real_gears & (self._in_consist | conns.coupled)
         r = advance(t, y, dy, aux.kernel_out, h, t_stop, t_end, opt.max_step_s, max_steps, err_scale, opt.rtol,
-                    opt.event_tol_s, opt.refine_peaks, self.gmap, slack_ok, self.buff_inst, self.draft_inst,
+                    opt.event_tol_s, opt.refine_peaks, kinks_whole, self.gmap, slack_ok, self.buff_inst, self.draft_inst,
                     self.sys.n, self.P, self.D, A, B, C, E, PD, *peaks, ev_t, ev_j, ev_code, ev_v)
-        why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1 = r
+        why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, inside = r
         events = []
         if n_ev:  # the modes and sides it changed, back into the connection set
             for a, b, g in self._zs:
@@ -215,7 +216,7 @@ class CompiledSystem:
         if why == NO_TRANSITION:
             raise RuntimeError(f"friction_real: a guard fired that its mode has no transition for, at t = {t:.9f} s")
         taken = (y1, K, err, self._aux(t + h, y1, out1)) if why == HANDOVER else None
-        return why, t, y, dy, self._aux(t, y, out), h, events, steps, rejected, n_eval, taken
+        return why, t, y, dy, self._aux(t, y, out), h, events, steps, rejected, n_eval, taken, inside
 
     @_interruptible
     def track_peaks(self, aux, peak_c, t_c, peak_t, t_t, stroke):

@@ -11,7 +11,7 @@ from numba import njit
 
 from drawbar.consists import integrator as _ref
 
-from drawbar.buffers.friction_real import FRICTION_REAL, friction_real_engage, friction_real_reset
+from drawbar.buffers.friction_real import FRICTION_REAL, friction_real_engage, friction_real_kink, friction_real_reset
 
 from .rhs import connection_force, evaluate, guard_values
 
@@ -81,13 +81,14 @@ def _guards_at(t, y, cand, P, D):
 
 
 @njit(cache=True, error_model="numpy")
-def locate(t0, y0, K, h, g0, g1, cand, tol, P, D, PD):
-    """Earliest upward crossing among the candidate guards, on theta in (0, 1]: the vector Illinois
+def locate(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
+    """Earliest upward crossing among the candidate guards, on theta in (0, b_end] (``g1``: the guards
+    at ``b_end``, the step's end unless told): the vector Illinois
     iteration of ``Integrator._locate``, with the guards of each trial point computed alone where they
     can be, and one full evaluation at the crossing. Returns ``(theta, y, evaluation, fired mask,
     full evaluations)``."""
     nc = cand.size
-    a, b = 0.0, 1.0
+    a, b = 0.0, b_end
     ga = np.empty(nc)
     gb = np.empty(nc)
     for q in range(nc):
@@ -100,7 +101,7 @@ def locate(t0, y0, K, h, g0, g1, cand, tol, P, D, PD):
     last = 0
     w_prev2, w_prev = 1.0, 1.0
     if np.any(ga >= 0):
-        mth = min(tol, 0.5)
+        mth = min(tol, 0.5 * b_end)
         ym = dense(y0, K, h, mth, PD)
         gm, ne = _guards_at(t0 + mth * h, ym, cand, P, D)
         n_eval += ne
@@ -282,8 +283,110 @@ def flip_peaks(y0, K, h, S0, dd0, rigid0, S1, dd1, rigid1, theta_end, n, P, D, P
     return th[rose]
 
 
+KINK_FORCE_RTOL = _ref.KINK_FORCE_RTOL
+
+
 @njit(cache=True, error_model="numpy")
-def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, event_tol, refine,
+def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_tol, refine, gmap, n, P, D, PD,
+                 peak_c, t_c, peak_t, t_t, stroke, ev_t, ev_j, ev_code, ev_v, n_ev):
+    """The kinks of real friction gears among the events ``cand`` of an accepted step that cross before
+    ``th_end`` (the step's end when ``whole``, else the earliest other event, located by the caller;
+    ``out_end``: the evaluation there), kept inside the step (``Integrator._kinks_before``): each
+    located alone on the dense output, the resets (relabels) applied in time order, kept when, evaluated
+    again at ``th_end``, the forces are unchanged and no guard of a relabelled connection (when
+    ``whole``: no guard at all) is positive. At most one kink per connection, and none on a connection
+    with another event before ``th_end``. Otherwise the modes are put back and the caller restarts at
+    the earliest event. Returns ``(kept, evaluation at th_end in the new modes, evaluations made, events
+    logged so far)``; a kept set's flip peaks up to ``th_end`` (in the old modes, which held there) and
+    its events' peaks are tracked."""
+    ik, pf, tx, ty = P[4], P[5], P[6], P[7]
+    z, side, off_c, off_t = D[0], D[1], P[12], D[2]
+    nc = cand.size
+    m = out_end[1].size
+    n_conn_g = gmap.shape[0]
+    relabel = np.zeros(m, dtype=np.bool_)
+    other = np.zeros(m, dtype=np.bool_)
+    sel = np.empty(nc, dtype=np.int64)
+    conn = np.empty(nc, dtype=np.int64)
+    nk = 0
+    for q in range(nc):
+        c = cand[q]
+        if out_end[7][c] <= 0:
+            continue  # crosses after th_end: the restart there sees it
+        inst = gmap[c, 0] if c < n_conn_g else -1
+        j = -1 if c >= n_conn_g else (c // 2 if inst < 0 else ik[inst, 1])
+        if inst >= 0 and ik[inst, 0] == FRICTION_REAL and friction_real_kink(pf, inst, 0, z, 0, gmap[c, 1]):
+            if relabel[j] or other[j]:
+                return False, out_end, 0, n_ev
+            relabel[j] = True
+            sel[nk], conn[nk] = c, j
+            nk += 1
+        else:
+            if whole:
+                return False, out_end, 0, n_ev
+            if j >= 0:
+                if relabel[j]:
+                    return False, out_end, 0, n_ev
+                other[j] = True
+    if nk == 0 or n_ev + nk > ev_t.size:
+        return False, out_end, 0, n_ev
+    th = np.empty(nk)
+    Se = np.empty((nk, m))
+    de = np.empty((nk, m))
+    ue = np.empty(nk)
+    vals = np.empty((nk, 3))
+    one = np.empty(1, dtype=np.int64)
+    g1 = out_end[7]
+    n_eval = 0
+    for q in range(nk):
+        one[0] = sel[q]
+        th[q], yq, oq, fq, ne = locate(t, y, K, h, g, g1, one, event_tol / h, P, D, PD, th_end)
+        n_eval += ne
+        j = conn[q]
+        Se[q], de[q] = oq[1], oq[2]
+        ue[q] = oq[8][gmap[sel[q], 0]]
+        vals[q, 0], vals[q, 1], vals[q, 2] = oq[1][j], oq[2][j], oq[3][j]
+    order = np.argsort(th, kind="mergesort")  # equal times in guard order, as Python's stable sort
+    z_old = z.copy()
+    codes = np.empty(nk, dtype=np.int64)
+    kept = True
+    for r in range(nk):
+        q = order[r]
+        codes[q] = friction_real_reset(pf, gmap[sel[q], 0], 0, z, 0, gmap[sel[q], 1], ue[q], tx, ty)
+        kept = kept and codes[q] != 0
+    on = evaluate(t + th_end * h, y_end, P, D)
+    n_eval += 1
+    gn = on[7]
+    for q in range(gn.size):
+        if gn[q] > 0:
+            if whole:
+                kept = False
+            elif q < n_conn_g and relabel[q // 2 if gmap[q, 0] < 0 else ik[gmap[q, 0], 1]]:
+                kept = False
+    S0, S1 = out_end[1], on[1]
+    for j in range(m):
+        kept = kept and abs(S1[j] - S0[j]) <= KINK_FORCE_RTOL * max(abs(S0[j]), 1.0)
+    if not kept:
+        z[:] = z_old
+        return False, out_end, n_eval, n_ev
+    if refine:
+        z_new = z.copy()
+        z[:] = z_old
+        flip_peaks(y, K, h, out[1], out[3], out[13], out_end[1], out_end[3], out_end[13], th_end, n, P, D, PD,
+                   peak_c, t_c, peak_t, t_t, stroke, t)
+        z[:] = z_new
+    for r in range(nk):
+        q = order[r]
+        te = t + th[q] * h
+        track_peaks(te, Se[q], de[q], side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke)
+        ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = te, conn[q], codes[q]
+        ev_v[n_ev, 0], ev_v[n_ev, 1], ev_v[n_ev, 2] = vals[q, 0], vals[q, 1], vals[q, 2]
+        n_ev += 1
+    return True, on, n_eval, n_ev
+
+
+@njit(cache=True, error_model="numpy")
+def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, event_tol, refine, kinks_whole,
             gmap, slack_ok, buff_inst, draft_inst, n, P, D, A, B, C, E, PD, peak_c, t_c, peak_t, t_t, stroke,
             ev_t, ev_j, ev_code, ev_v):
     """Steps of ``Integrator.run`` without returning to Python, while every event is a kink of a real
@@ -309,6 +412,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
     steps = 0
     rejected = 0
     n_eval = 0
+    straddled = 0
     g = out[7]
     y1, K, err, out1 = y, np.zeros((7, y.size)), 0.0, out
     why = YIELD
@@ -328,7 +432,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                 finite = False
                 break
         if not finite:
-            return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1
+            return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled
         if err > 1.0:
             rejected += 1
             h *= max(0.2, 0.9 * err ** -0.2)
@@ -346,8 +450,9 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                 elif ik[gmap[q, 0], 0] != FRICTION_REAL:  # not a friction_real gear evaluated directly
                     kinks = False
         if nc > 0 and not kinks:
-            return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1
+            return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled
         grow = min(5.0, 0.9 * max(err, 1e-10) ** -0.2)
+        kept = False
         if nc > 0:
             cand = np.empty(nc, dtype=np.int64)
             c = 0
@@ -355,11 +460,50 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                 if g[q] <= 0 and g1[q] > 0:
                     cand[c] = q
                     c += 1
-            th, ye, oute, fired, ne = locate(t, y, K, h, g, g1, cand, event_tol / h, P, D, PD)
-            n_eval += ne
-            if refine:
-                flip_peaks(y, K, h, out[1], out[3], out[13], oute[1], oute[3], oute[13], th, n, P, D, PD,
-                           peak_c, t_c, peak_t, t_t, stroke, t)
+            if kinks_whole:
+                kept, on, ne, n_ev1 = kinks_before(t, y, K, h, g, out, cand, 1.0, y1, out1, True, event_tol, refine,
+                                                   gmap, n, P, D, PD, peak_c, t_c, peak_t, t_t, stroke, ev_t, ev_j,
+                                                   ev_code, ev_v, n_ev)
+                n_eval += ne
+                if kept:
+                    straddled += n_ev1 - n_ev
+                    n_ev = n_ev1
+                    t, y, dy, out, g = t + h, y1, on[0], on, on[7]
+                    steps += 1
+                    h *= grow
+        if nc > 0 and not kept:
+            if n_ev + nc > cap:
+                return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled
+            mixed = False
+            if kinks_whole:  # kinks before the earliest other event: relabelled, the step ends at that event
+                nj = 0
+                jumps = np.empty(nc, dtype=np.int64)
+                for q in range(nc):
+                    inst = gmap[cand[q], 0]
+                    if not (inst >= 0 and ik[inst, 0] == FRICTION_REAL
+                            and friction_real_kink(pf, inst, 0, z, 0, gmap[cand[q], 1])):
+                        jumps[nj] = cand[q]
+                        nj += 1
+                if 0 < nj < nc:
+                    jumps = jumps[:nj].copy()
+                    th, ye, oute, fired, ne = locate(t, y, K, h, g, g1, jumps, event_tol / h, P, D, PD)
+                    n_eval += ne
+                    mixed, on, ne, n_ev1 = kinks_before(t, y, K, h, g, out, cand, th, ye, oute, False, event_tol,
+                                                        refine, gmap, n, P, D, PD, peak_c, t_c, peak_t, t_t, stroke,
+                                                        ev_t, ev_j, ev_code, ev_v, n_ev)
+                    n_eval += ne
+                    if mixed:
+                        straddled += n_ev1 - n_ev
+                        n_ev = n_ev1
+                        oute = on
+                        cand = jumps
+                        nc = nj
+            if not mixed:
+                th, ye, oute, fired, ne = locate(t, y, K, h, g, g1, cand, event_tol / h, P, D, PD)
+                n_eval += ne
+                if refine:
+                    flip_peaks(y, K, h, out[1], out[3], out[13], oute[1], oute[3], oute[13], th, n, P, D, PD,
+                               peak_c, t_c, peak_t, t_t, stroke, t)
             te = t + th * h
             track_peaks(te, oute[1], oute[2], track_side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke)
             done = np.zeros(side.size, dtype=np.bool_)
@@ -384,7 +528,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                 ev_v[n_ev, 0], ev_v[n_ev, 1], ev_v[n_ev, 2] = oute[1][j], oute[2][j], oute[3][j]
                 n_ev += 1
                 if code == 0:
-                    return NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1
+                    return NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled
             t, y = te, ye.copy()
             out = evaluate(t, y, P, D)
             n_eval += 1
@@ -400,7 +544,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                 why = CASCADE
                 break
             dy = out[0]
-        else:
+        elif nc == 0:
             if refine:
                 flip_peaks(y, K, h, out[1], out[3], out[13], out1[1], out1[3], out1[13], 1.0, n, P, D, PD,
                            peak_c, t_c, peak_t, t_t, stroke, t)
@@ -411,4 +555,4 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
             why = STOP  # a scheduled input changes here: the caller applies it, settles and samples
             break
         track_peaks(t, out[1], out[2], track_side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke)
-    return why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1
+    return why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from drawbar.consists.integrator import Integrator
 from drawbar.consists.registry import catalog
 from drawbar.consists.scenario import ScenarioError, validate
 from tests.buffers.cycle import curve_energy, wall_cycle
@@ -103,10 +104,19 @@ def test_velocity_dependent_friction_raises_force_with_speed(transition):
 
 
 @pytest.mark.parametrize("transition", ["locked_stiffness", "velocity_blend"])
-def test_preload_and_continuous_solid_stop(transition):
+def test_preload_and_continuous_solid_stop(transition, monkeypatch):
+    """Continuity at the stop seen in the samples either side of its reset: with every event ending its
+    step (a kink kept inside a step has no sample of its own), then the same events and peak with
+    kinks kept inside steps."""
     gear = dict(AAR, preload_N=150e3, transition=transition)
     m, v = 80e3, 1.5  # 90 kJ > 45 kJ + preload work: bottoms
+    whole, _ = wall_cycle(gear, m, v, t_end=0.6)
+    monkeypatch.setattr(Integrator, "kinks_whole", False)
     s, r = wall_cycle(gear, m, v, t_end=0.6)
+    assert [e["kind"] for e in whole["events"]] == [e["kind"] for e in s["events"]]
+    assert max(abs(a["t_s"] - b["t_s"]) for a, b in zip(whole["events"], s["events"])) < 1e-6
+    peak = s["connections"][0]["max_compression_N"]
+    assert abs(whole["connections"][0]["max_compression_N"] - peak) < 1e-5 * peak
     load = (r["w"] > 1e-3) & (r["u"] > 0.005) & (r["u"] < XL[-1])
     assert load.sum() > 20, "no loading sample below the travel"
     assert np.all(np.abs(r["F"][load] - (np.interp(r["u"][load], XL, FL) + 150e3)) < 0.01 * FMAX)
