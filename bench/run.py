@@ -171,6 +171,22 @@ def _loops(doc: dict, result, wall: float) -> dict:
             "python_loop_same_events_and_peaks": bool(same)}
 
 
+def _kinks(doc: dict, result, wall: float) -> dict:
+    """The same run with every event ending its step (``Integrator.kinks_whole`` off), in this process:
+    what keeping the kinks inside their steps saves."""
+    from drawbar.consists.integrator import Integrator
+
+    Integrator.kinks_whole = False
+    try:
+        restart, _, wall_restart = _run(doc)
+    finally:
+        Integrator.kinks_whole = True
+    return {"kinks_restart_wall_s": wall_restart, "kinks_inside_speedup": wall_restart / wall,
+            "kinks_inside_steps": result.counters["kinks_inside_steps"],
+            "kinks_restart_steps": restart.counters["steps"], "kinks_restart_evaluations": restart.counters["evaluations"],
+            "kinks_restart_peak_change_pct": 100 * abs(_peak(restart) - _peak(result)) / _peak(restart)}
+
+
 def _counts(result) -> dict:
     return {"events": len(result.events), "steps": result.counters["steps"],
             "evaluations": result.counters["evaluations"]}
@@ -181,6 +197,7 @@ def bench_pb1(quick: bool) -> dict:
     _run(pb1_doc(True))  # a short run of the same kind first: first-use costs of this process out of the timing
     result, system, wall, paths = _both_paths(doc)
     loops = _loops(doc, result, wall)
+    kinks = _kinks(doc, result, wall)
     t_base = 0.5 if quick else 2.0
     short = copy.deepcopy(doc)
     short["run"]["t_end_s"] = t_base
@@ -189,7 +206,7 @@ def bench_pb1(quick: bool) -> dict:
     v = system.split(result.y)[1]
     return {
         "name": "PB1 freight braking", "vehicles": system.n, "wall_s": wall, "sim_s": result.t_end_s,
-        "rtf": result.t_end_s / wall, **paths, **loops,
+        "rtf": result.t_end_s / wall, **paths, **loops, **kinks,
         "baseline": f"solve_ivp RK45, no events, first {t_base} s", "baseline_wall_s": base["baseline_numpy_rhs_wall_s"],
         "speedup_per_sim_s": (base["baseline_numpy_rhs_wall_s"] / t_base) / (wall / result.t_end_s),
         "speedup_per_sim_s_vs_compiled_rhs": (base["baseline_compiled_rhs_wall_s"] / t_base) / (wall / result.t_end_s),
@@ -204,11 +221,12 @@ def bench_pb2(quick: bool) -> dict:
     _run(pb2_doc(True))  # first-use costs of this process out of the timing
     result, system, wall, paths = _both_paths(doc)
     loops = _loops(doc, result, wall)
+    kinks = _kinks(doc, result, wall)
     t_base = result.t_end_s
     base = _baselines(doc, t_base, wall)
     return {
         "name": "PB2 crash (EN 15227 s1 preset)", "vehicles": system.n, "wall_s": wall, "sim_s": result.t_end_s,
-        "rtf": result.t_end_s / wall, **paths, **loops,
+        "rtf": result.t_end_s / wall, **paths, **loops, **kinks,
         "baseline": f"solve_ivp RK45, no events, {t_base} s", "baseline_wall_s": base["baseline_numpy_rhs_wall_s"],
         "speedup_per_sim_s": base["baseline_numpy_rhs_wall_s"] / wall, **base, **_counts(result),
         **_accuracy(doc, result), "peak_rss_mb": _rss_mb(),

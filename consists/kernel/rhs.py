@@ -81,41 +81,68 @@ def band_solve(cb, r):
         r[j] = acc / cb[0, j]
 
 
+@njit(cache=True)
+def workspace(P):
+    """The arrays one evaluation writes, allocated once: ``(out, tmp)``, ``out`` the evaluation's
+    outputs as :func:`evaluate` returns them, ``tmp`` its scratch."""
+    (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
+     ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
+     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
+     tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
+     a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = P
+    ni = ik.shape[0]
+    nb = br_body.size
+    ng = n_conn_guards + nb + a_tc.size + a_dc.size
+    out = (np.empty(ny), np.empty(m), np.empty(m), np.empty(m), np.empty(n), np.empty(n), np.empty(n), np.empty(ng),
+           np.empty(ni), np.empty(ni), np.empty(ni), np.empty(ni, dtype=np.int64), np.empty(ni, dtype=np.bool_),
+           np.empty(m, dtype=np.bool_), np.empty(m), np.empty(m))
+    tmp = (np.empty(4), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(q0 - 2 * n - m),
+           np.empty(ny - q0), np.empty(a_vol.size), np.empty(nb), np.empty(n + m))
+    return out, tmp
+
+
 @njit(cache=True, error_model="numpy")
 def evaluate(t, y, P, D):
     """One evaluation: ``(dy, S, d, dd, a, F_ext, reaction, g, u, w, f, sgn, active, rigid, lo, hi)``,
-    the last three per connection, the five before per element instance."""
+    the last three per connection, the five before per element instance (in new arrays; the integration
+    loop writes into its own with :func:`evaluate_into`)."""
+    out, tmp = workspace(P)
+    evaluate_into(t, y, P, D, out, tmp)
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def evaluate_into(t, y, P, D, out, tmp):
+    """:func:`evaluate` into the arrays of a :func:`workspace`: allocates nothing."""
     (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
      gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
      tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
      a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = P
     z, side, off_t, has_draft, held, bdir, rk, ri, cb, fz_j, fz_f, tr_seg, db_seg, a_vseg, a_vmode, a_vent, a_dist = D
+    dy, S, d, dd, a, Fext, reaction, g, iu, iw, fi, sg, act, rigid, lo, hi = out
+    scratch, u_act, rest_act, rest_b, rest_d, Pext, dqa, dpdt, cap0, lam_all = tmp
     ni = ik.shape[0]
-    scratch = np.empty(4)
     x = y[:n]
     v = y[n:2 * n]
-    d = np.empty(m)
-    dd = np.empty(m)
     for j in range(m):
         d[j] = (x[rear[j]] - x[front[j]]) - x0d[j]
         dd[j] = v[rear[j]] - v[front[j]]
-    S = np.zeros(m)
+    S[:] = 0.0
     nb = br_body.size
-    n_air_g = a_tc.size + a_dc.size
-    g = np.full(n_conn_guards + nb + n_air_g, NEVER)
-    iu = np.zeros(ni)
-    iw = np.zeros(ni)
-    fi = np.zeros(ni)
-    sg = np.zeros(ni, dtype=np.int64)
-    act = np.zeros(ni, dtype=np.bool_)
-    u_act = np.zeros(m)
-    rest_act = np.zeros(m)
-    rest_b = np.zeros(m)
-    rest_d = np.zeros(m)
-    rigid = np.zeros(m, dtype=np.bool_)
-    lo = np.full(m, -np.inf)
-    hi = np.full(m, np.inf)
+    g[:] = NEVER
+    iu[:] = 0.0
+    iw[:] = 0.0
+    fi[:] = 0.0
+    sg[:] = 0
+    act[:] = False
+    u_act[:] = 0.0
+    rest_act[:] = 0.0
+    rest_b[:] = 0.0
+    rest_d[:] = 0.0
+    rigid[:] = False
+    lo[:] = -np.inf
+    hi[:] = np.inf
     for i in range(ni):
         j = ik[i, 1]
         role = ik[i, 2]
@@ -160,16 +187,13 @@ def evaluate(t, y, P, D):
         g[2 * j], g[2 * j + 1] = _slack_guards(side[j], d[j], u_act[j], rest_b[j], rest_d[j], rest_act[j], has_buff[j],
                                                has_draft[j], off_c[j], off_t[j], scale[j])
     # external forces, each with its power for the energy account
-    Pext = np.zeros(q0 - 2 * n - m)
+    Pext[:] = 0.0
     nq = ny - q0
-    dqa = np.empty(nq)
     if nq > 0:  # the pneumatic brake pipe's air (consists/forces/brake_pipe.py, the one implementation)
-        dpdt = np.empty(a_vol.size)
         air_rates(t, y[q0:], a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt,
                   a_vseg, a_vmode, a_vent, a_dist, dqa, dpdt)
         air_guards(y[q0:], a_vol, a_jc.shape[0], a_tc, a_tp, a_dc, a_dp, a_rt, a_vent, a_dist, g, n_conn_guards + nb)
     cyl0 = q0 + a_vol.size + a_jc.shape[0]
-    Fext = np.zeros(n)
     for i in range(n):
         fb = 0.0
         if ext_pos[0] >= 0:  # running resistance (consists/forces/resistance.py)
@@ -185,7 +209,7 @@ def evaluate(t, y, P, D):
             Pext[ext_pos[3]] += f * v[i]
             fb += f
         Fext[i] = fb
-    cap0 = np.zeros(nb)
+    cap0[:] = 0.0
     l0 = br_par[:, 1]
     p_cyl = y[cyl0:]  # the brake cylinders' pressures (none without a pneumatic pipe)
     for b in range(nb):  # pneumatic brakes (consists/forces/pneumatic.py)
@@ -210,16 +234,16 @@ def evaluate(t, y, P, D):
         Pext[ext_pos[5]] += f * v[i]
     for q in range(fz_j.size):  # locked connections closing a cycle through the ground: frozen force
         S[fz_j[q]] = fz_f[q]
-    a = Fext.copy()
+    a[:] = Fext
     for j in range(m):
         a[front[j]] += S[j]
         a[rear[j]] -= S[j]
     for i in range(n):
         a[i] *= minv[i]
-    reaction = np.zeros(n)
+    reaction[:] = 0.0
     nc = rk.size
     if nc > 0:  # rigid links in chain order, banded Cholesky factor (consists/constraints.py): O(N)
-        lam = np.empty(nc)
+        lam = lam_all[:nc]
         for q in range(nc):
             i = ri[q]
             lam[q] = a[rear[i]] - a[front[i]] if rk[q] == 0 else a[i]
@@ -246,14 +270,12 @@ def evaluate(t, y, P, D):
     for b in range(nb):  # the brakes' slip and stop guards (consists/forces/pneumatic.py)
         i = br_body[b]
         g[n_conn_guards + b] = brake_guard(held[b], reaction[i], cap0[b], br_par[b, 2], v[i], bdir[b])
-    dy = np.empty(ny)
     dy[:n] = v
     dy[n:2 * n] = a
     for j in range(m):
         dy[2 * n + j] = S[j] * dd[j]
     dy[2 * n + m:q0] = Pext
     dy[q0:] = dqa
-    return dy, S, d, dd, a, Fext, reaction, g, iu, iw, fi, sg, act, rigid, lo, hi
 
 
 @njit(cache=True)

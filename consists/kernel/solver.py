@@ -13,7 +13,7 @@ from drawbar.consists import integrator as _ref
 
 from drawbar.buffers.friction_real import FRICTION_REAL, friction_real_engage, friction_real_kink, friction_real_reset
 
-from .rhs import connection_force, evaluate, guard_values
+from .rhs import connection_force, evaluate, evaluate_into, guard_values, workspace
 
 A = np.zeros((6, 6))
 for _i, _row in enumerate(_ref._A):
@@ -38,22 +38,28 @@ def dense(y0, K, h, theta, PD):
 
 
 @njit(cache=True, error_model="numpy")
-def step(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E):
-    """One DOPRI5 step: ``(y1, K, err, evaluation at y1)``."""
+def step_into(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E, K, yi, y1, stage, out1, tmp):
+    """One DOPRI5 step into given arrays, allocating nothing: the stages into ``K`` (7, ny), the new
+    state into ``y1``, the evaluation there into ``out1`` (``yi``, ``stage`` and ``tmp``: scratch, a
+    :func:`~consists.kernel.rhs.workspace`'s). Returns the error norm."""
     ny = y.size
-    K = np.empty((7, ny))
     K[0] = dy
     for i in range(1, 6):
-        yi = y.copy()
-        for j in range(i):
-            yi += (h * A[i, j]) * K[j]
-        K[i] = evaluate(t + C[i] * h, yi, P, D)[0]
-    y1 = y.copy()
-    for j in range(6):
-        if B[j] != 0.0:
-            y1 += (h * B[j]) * K[j]
-    out = evaluate(t + h, y1, P, D)
-    K[6] = out[0]
+        for q in range(ny):
+            acc = y[q]
+            for j in range(i):
+                acc += (h * A[i, j]) * K[j, q]
+            yi[q] = acc
+        evaluate_into(t + C[i] * h, yi, P, D, stage, tmp)
+        K[i] = stage[0]
+    for q in range(ny):
+        acc = y[q]
+        for j in range(6):
+            if B[j] != 0.0:
+                acc += (h * B[j]) * K[j, q]
+        y1[q] = acc
+    evaluate_into(t + h, y1, P, D, out1, tmp)
+    K[6] = out1[0]
     err = 0.0
     for q in range(ny):  # positions, speeds and the external forces' states (the work integrals: sc = inf)
         e = 0.0
@@ -64,6 +70,19 @@ def step(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E):
         r = e / scale
         if r > err or r != r:
             err = r
+    return err
+
+
+@njit(cache=True, error_model="numpy")
+def step(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E):
+    """One DOPRI5 step in new arrays: ``(y1, K, err, evaluation at y1)``."""
+    ny = y.size
+    K = np.empty((7, ny))
+    yi = np.empty(ny)
+    y1 = np.empty(ny)
+    stage, tmp = workspace(P)
+    out, _ = workspace(P)
+    err = step_into(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E, K, yi, y1, stage, out, tmp)
     return y1, K, err, out
 
 
@@ -414,7 +433,17 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
     n_eval = 0
     straddled = 0
     g = out[7]
-    y1, K, err, out1 = y, np.zeros((7, y.size)), 0.0, out
+    # the loop's own arrays: a step writes into the pair (ys, ws)[nxt], never into the state or the
+    # evaluation it starts from (those of the caller stay untouched)
+    ny = y.size
+    K = np.zeros((7, ny))
+    yi = np.empty(ny)
+    stage, tmp = workspace(P)
+    ws0, _ = workspace(P)
+    ws1, _ = workspace(P)
+    ys0, ys1 = np.empty(ny), np.empty(ny)
+    nxt = 0
+    y1, err, out1 = y, 0.0, out
     why = YIELD
     while True:
         if t >= t_stop - 1e-12:
@@ -424,7 +453,9 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
             why = YIELD
             break
         h = min(h, max_step, t_stop - t)
-        y1, K, err, out1 = step(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E)
+        y1 = ys0 if nxt == 0 else ys1
+        out1 = ws0 if nxt == 0 else ws1
+        err = step_into(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E, K, yi, y1, stage, out1, tmp)
         n_eval += 6
         finite = True
         for q in range(y1.size):
@@ -469,6 +500,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                     straddled += n_ev1 - n_ev
                     n_ev = n_ev1
                     t, y, dy, out, g = t + h, y1, on[0], on, on[7]
+                    nxt = 1 - nxt  # y is now that buffer
                     steps += 1
                     h *= grow
         if nc > 0 and not kept:
@@ -548,7 +580,8 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
             if refine:
                 flip_peaks(y, K, h, out[1], out[3], out[13], out1[1], out1[3], out1[13], 1.0, n, P, D, PD,
                            peak_c, t_c, peak_t, t_t, stroke, t)
-            t, y, dy, out, g = t + h, y1, K[6], out1, g1
+            t, y, dy, out, g = t + h, y1, out1[0], out1, g1  # (not K[6]: K is rewritten by the next step)
+            nxt = 1 - nxt
             steps += 1
             h *= grow
         if abs(t - t_stop) < 1e-12 and t_stop < t_end:
