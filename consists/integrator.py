@@ -659,8 +659,7 @@ class Integrator:
             s.conns.restore(before)
             self._peak_samples(t, y, K, h, aux0, aux_end, th_end)
             s.conns.restore(after)
-        for te, name, j, kind, aux_e in done:
-            self._track_peaks(aux_e)
+        for te, name, j, kind, aux_e in done:  # (no peak at a kink: the force goes on rising or falling)
             self._event(te, j, kind, aux_e, name=name)
         self.n_kinks_in_step += len(done)
         return dy, aux, g

@@ -331,9 +331,10 @@ def guard_values(y, cand, P, D):
 
 @njit(cache=True)
 def connection_force(j, x_f, x_r, v_f, v_r, P, D, scratch, gbuf):
-    """Force ``S`` and stroke ``d`` of compliant connection ``j`` from the positions and speeds of its
-    two bodies alone: the same arithmetic as :func:`evaluate` for it (a locked or frozen connection
-    needs the whole train, which callers exclude)."""
+    """Force ``S``, stroke ``d`` and the engaged element's own stroke ``u`` (0 while open) of compliant
+    connection ``j`` from the positions and speeds of its two bodies alone: the same arithmetic as
+    :func:`evaluate` for it (a locked or frozen connection needs the whole train, which callers
+    exclude)."""
     (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
      gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
@@ -343,12 +344,12 @@ def connection_force(j, x_f, x_r, v_f, v_r, P, D, scratch, gbuf):
     d = (x_r - x_f) - x0d[j]
     s = side[j]
     if s == OPEN:
-        return 0.0, d
+        return 0.0, d, 0.0
     i = buff_inst[j] if s > 0 else draft_inst[j]
-    if i < 0:
-        return 0.0, d
     off = off_c[j] if s > 0 else -off_t[j]
     u = s / scale[j] * (d - off)
+    if i < 0:
+        return 0.0, d, u
     w = s / scale[j] * (v_r - v_f)
-    return s * _instance(ik[i, 0], i, u, w, z, pf, ik, tx, ty, gbuf, 0, False, scratch), d
+    return s * _instance(ik[i, 0], i, u, w, z, pf, ik, tx, ty, gbuf, 0, False, scratch), d, u
 

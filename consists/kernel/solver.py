@@ -102,10 +102,18 @@ def _guards_at(t, y, cand, P, D):
 @njit(cache=True, error_model="numpy")
 def locate(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
     """Earliest upward crossing among the candidate guards, on theta in (0, b_end] (``g1``: the guards
-    at ``b_end``, the step's end unless told): the vector Illinois
-    iteration of ``Integrator._locate``, with the guards of each trial point computed alone where they
-    can be, and one full evaluation at the crossing. Returns ``(theta, y, evaluation, fired mask,
-    full evaluations)``."""
+    at ``b_end``, the step's end unless told): :func:`bracket`, then one full evaluation at the crossing.
+    Returns ``(theta, y, evaluation, fired mask, full evaluations)``."""
+    b, yb, n_eval = bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end)
+    out_b = evaluate(t0 + b * h, yb, P, D)
+    return b, yb, out_b, out_b[7][cand] > 0, n_eval + 1
+
+
+@njit(cache=True, error_model="numpy")
+def bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
+    """The crossing of :func:`locate` without its evaluation: the vector Illinois iteration of
+    ``Integrator._locate``, with the guards of each trial point computed alone where they can be.
+    Returns ``(theta, y there, full evaluations made)``."""
     nc = cand.size
     a, b = 0.0, b_end
     ga = np.empty(nc)
@@ -125,9 +133,7 @@ def locate(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
         gm, ne = _guards_at(t0 + mth * h, ym, cand, P, D)
         n_eval += ne
         if np.any(gm > 0):
-            b, yb = mth, ym
-            out_b = evaluate(t0 + b * h, yb, P, D)
-            return b, yb, out_b, out_b[7][cand] > 0, n_eval + 1
+            return mth, ym, n_eval
         a = mth
         ga = gm
         fa = gm.copy()
@@ -166,8 +172,7 @@ def locate(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
             last = -1
     if not have_b:
         yb = dense(y0, K, h, b, PD)
-    out_b = evaluate(t0 + b * h, yb, P, D)
-    return b, yb, out_b, out_b[7][cand] > 0, n_eval + 1
+    return b, yb, n_eval
 
 
 @njit(cache=True)
@@ -215,7 +220,7 @@ def forces_at(y0, K, h, thetas, J, n, P, D, PD):
                 if c[s] != 0.0:
                     acc += c[s] * K[s, row]
             yv[r] = acc
-        S[q], d[q] = connection_force(j, yv[0], yv[1], yv[2], yv[3], P, D, scratch, gbuf)
+        S[q], d[q], _ = connection_force(j, yv[0], yv[1], yv[2], yv[3], P, D, scratch, gbuf)
     return S, d
 
 
@@ -316,8 +321,8 @@ def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_
     ``whole``: no guard at all) is positive. At most one kink per connection, and none on a connection
     with another event before ``th_end``. Otherwise the modes are put back and the caller restarts at
     the earliest event. Returns ``(kept, evaluation at th_end in the new modes, evaluations made, events
-    logged so far)``; a kept set's flip peaks up to ``th_end`` (in the old modes, which held there) and
-    its events' peaks are tracked."""
+    logged so far)``; a kept set's flip peaks up to ``th_end`` are tracked in the old modes, which held
+    there."""
     ik, pf, tx, ty = P[4], P[5], P[6], P[7]
     z, side, off_c, off_t = D[0], D[1], P[12], D[2]
     nc = cand.size
@@ -350,21 +355,22 @@ def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_
     if nk == 0 or n_ev + nk > ev_t.size:
         return False, out_end, 0, n_ev
     th = np.empty(nk)
-    Se = np.empty((nk, m))
-    de = np.empty((nk, m))
     ue = np.empty(nk)
     vals = np.empty((nk, 3))
     one = np.empty(1, dtype=np.int64)
     g1 = out_end[7]
+    front, rear = P[8], P[9]
+    scratch = np.empty(4)
+    gbuf = np.empty(64)
     n_eval = 0
-    for q in range(nk):
+    for q in range(nk):  # each kink's instant, and its connection's values there from its two bodies alone
         one[0] = sel[q]
-        th[q], yq, oq, fq, ne = locate(t, y, K, h, g, g1, one, event_tol / h, P, D, PD, th_end)
+        th[q], yq, ne = bracket(t, y, K, h, g, g1, one, event_tol / h, P, D, PD, th_end)
         n_eval += ne
         j = conn[q]
-        Se[q], de[q] = oq[1], oq[2]
-        ue[q] = oq[8][gmap[sel[q], 0]]
-        vals[q, 0], vals[q, 1], vals[q, 2] = oq[1][j], oq[2][j], oq[3][j]
+        vals[q, 0], vals[q, 1], ue[q] = connection_force(j, yq[front[j]], yq[rear[j]], yq[n + front[j]],
+                                                         yq[n + rear[j]], P, D, scratch, gbuf)
+        vals[q, 2] = yq[n + rear[j]] - yq[n + front[j]]
     order = np.argsort(th, kind="mergesort")  # equal times in guard order, as Python's stable sort
     z_old = z.copy()
     codes = np.empty(nk, dtype=np.int64)
@@ -394,10 +400,9 @@ def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_
         flip_peaks(y, K, h, out[1], out[3], out[13], out_end[1], out_end[3], out_end[13], th_end, n, P, D, PD,
                    peak_c, t_c, peak_t, t_t, stroke, t)
         z[:] = z_new
-    for r in range(nk):
+    for r in range(nk):  # (no peak at a kink: the force goes on rising or falling through it)
         q = order[r]
         te = t + th[q] * h
-        track_peaks(te, Se[q], de[q], side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke)
         ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = te, conn[q], codes[q]
         ev_v[n_ev, 0], ev_v[n_ev, 1], ev_v[n_ev, 2] = vals[q, 0], vals[q, 1], vals[q, 2]
         n_ev += 1
