@@ -73,6 +73,17 @@ def _run(doc: dict, rtol_factor: float = 1.0, recorder=None, kernel: str | None 
     return result, system, wall
 
 
+def _best(doc: dict, repeat: int = 2):
+    """``_run`` ``repeat`` times: the last result and the shortest wall time. The first full-size run of
+    a process was measured up to 30 % slower than the next identical one (PB2, same steps), so a single
+    run would bias whichever variant is timed first."""
+    walls = []
+    for _ in range(repeat):
+        result, system, wall = _run(doc)
+        walls.append(wall)
+    return result, system, min(walls)
+
+
 def _peak(result) -> float:
     return max(max(s.max_compression_N, s.max_tension_N) for s in result.stats)
 
@@ -148,7 +159,7 @@ def _baselines(doc: dict, t_base: float, wall_short: float) -> dict:
 
 def _both_paths(doc: dict):
     """The run on the default (compiled) path, and the figures of the same run on the numpy path."""
-    result, system, wall = _run(doc)
+    result, system, wall = _best(doc)
     ref, _, wall_ref = _run(doc, kernel="reference")
     figures = {"kernel": result.kernel, "reference_path_wall_s": wall_ref, "compiled_vs_reference": wall_ref / wall,
                "reference_path_peak_change_pct": 100 * abs(_peak(ref) - _peak(result)) / _peak(ref)}
@@ -162,7 +173,7 @@ def _loops(doc: dict, result, wall: float) -> dict:
 
     Integrator.compiled_loop = False
     try:
-        slow, _, wall_slow = _run(doc)
+        slow, _, wall_slow = _best(doc)
     finally:
         Integrator.compiled_loop = True
     same = (len(slow.events) == len(result.events) and all(a == b for a, b in zip(slow.stats, result.stats)))
@@ -178,7 +189,7 @@ def _kinks(doc: dict, result, wall: float) -> dict:
 
     Integrator.kinks_whole = False
     try:
-        restart, _, wall_restart = _run(doc)
+        restart, _, wall_restart = _best(doc)
     finally:
         Integrator.kinks_whole = True
     return {"kinks_restart_wall_s": wall_restart, "kinks_inside_speedup": wall_restart / wall,
