@@ -109,8 +109,8 @@ MUTATIONS = (
              "code = friction_real_reset(pf, inst, 0, z, 0, 0, oute[8][inst], tx, ty)"),
     ), ("tests/engine/test_compiled_loop.py", "tests/engine/test_verification.py")),
     Mutation("kink_logged_at_step_end", "a kink kept inside a step is logged at the step's end, not at its instant", (
-        Edit("consists/kernel/solver.py", "        te = t + th[q] * h\n        track_peaks(te, Se[q]",
-             "        te = t + th_end * h\n        track_peaks(te, Se[q]"),
+        Edit("consists/kernel/solver.py", "ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = te, conn[q], codes[q]",
+             "ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = t + th_end * h, conn[q], codes[q]"),
     ), ("tests/engine/test_kinks_inside_steps.py",)),
     Mutation("kink_clamp_dropped", "a real friction gear in transition no longer clamped at the loading curve", (
         Edit("buffers/friction_real.py", "fq = max(fu, min(fl + ks * beyond, ln))", "fq = max(fu, ln)"),
