@@ -651,7 +651,7 @@ class Integrator:
         positive = [int(q) for q in np.flatnonzero(g > 0)]
         bad = [q for q in positive if whole or s.guard_owner(q) in relabel]
         same = np.abs(aux.S - aux_end.S) <= KINK_FORCE_RTOL * np.maximum(np.abs(aux_end.S), 1.0)
-        if bad or not np.all(same) or any(kind is None for _, _, _, kind, _ in done):
+        if bad or not np.all(same):
             s.conns.restore(before)
             return None
         if self.opt.refine_peaks:  # the flips up to th_end, in the modes that held there

@@ -310,6 +310,19 @@ def flip_peaks(y0, K, h, S0, dd0, rigid0, S1, dd1, rigid1, theta_end, n, P, D, P
 KINK_FORCE_RTOL = _ref.KINK_FORCE_RTOL
 
 
+@njit(cache=True, inline="always")
+def _connection_of(q, gmap, ik):
+    """The connection of connection guard ``q`` (a wrapper's slack guard or one of its element's)."""
+    return q // 2 if gmap[q, 0] < 0 else ik[gmap[q, 0], 1]
+
+
+@njit(cache=True, inline="always")
+def _is_kink(q, gmap, ik, pf, z):
+    """Connection guard ``q`` is a kink of a real friction gear in its present mode (``friction_real_kink``)."""
+    inst = gmap[q, 0]
+    return inst >= 0 and ik[inst, 0] == FRICTION_REAL and friction_real_kink(pf, inst, 0, z, 0, gmap[q, 1])
+
+
 @njit(cache=True, error_model="numpy")
 def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_tol, refine, gmap, n, P, D, PD,
                  peak_c, t_c, peak_t, t_t, stroke, ev_t, ev_j, ev_code, ev_v, n_ev):
@@ -337,9 +350,8 @@ def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_
         c = cand[q]
         if out_end[7][c] <= 0:
             continue  # crosses after th_end: the restart there sees it
-        inst = gmap[c, 0] if c < n_conn_g else -1
-        j = -1 if c >= n_conn_g else (c // 2 if inst < 0 else ik[inst, 1])
-        if inst >= 0 and ik[inst, 0] == FRICTION_REAL and friction_real_kink(pf, inst, 0, z, 0, gmap[c, 1]):
+        j = _connection_of(c, gmap, ik) if c < n_conn_g else -1
+        if c < n_conn_g and _is_kink(c, gmap, ik, pf, z):
             if relabel[j] or other[j]:
                 return False, out_end, 0, n_ev
             relabel[j] = True
@@ -386,7 +398,7 @@ def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_
         if gn[q] > 0:
             if whole:
                 kept = False
-            elif q < n_conn_g and relabel[q // 2 if gmap[q, 0] < 0 else ik[gmap[q, 0], 1]]:
+            elif q < n_conn_g and relabel[_connection_of(q, gmap, ik)]:
                 kept = False
     S0, S1 = out_end[1], on[1]
     for j in range(m):
@@ -516,9 +528,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                 nj = 0
                 jumps = np.empty(nc, dtype=np.int64)
                 for q in range(nc):
-                    inst = gmap[cand[q], 0]
-                    if not (inst >= 0 and ik[inst, 0] == FRICTION_REAL
-                            and friction_real_kink(pf, inst, 0, z, 0, gmap[cand[q], 1])):
+                    if not _is_kink(cand[q], gmap, ik, pf, z):
                         jumps[nj] = cand[q]
                         nj += 1
                 if 0 < nj < nc:
@@ -548,7 +558,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                 if not fired[q]:
                     continue
                 inst, col = gmap[cand[q], 0], gmap[cand[q], 1]
-                j = cand[q] // 2 if inst < 0 else ik[inst, 1]
+                j = _connection_of(cand[q], gmap, ik)
                 if done[j]:
                     continue  # one reset per connection per pass: the cascade check below sees the rest
                 done[j] = True
