@@ -135,10 +135,11 @@ class KernelFamily:
     def _run(self, u, w, f, z):
         n = self.n
 
-        def vec(a):
-            if isinstance(a, np.ndarray) and a.shape == (n,) and a.dtype == np.float64 and a.flags.c_contiguous:
+        def vec(a):  # (a writable C array always: a read-only one would compile the loop once more)
+            if (isinstance(a, np.ndarray) and a.shape == (n,) and a.dtype == np.float64 and a.flags.c_contiguous
+                    and a.flags.writeable):
                 return a
-            return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=float), (n,)))
+            return np.array(np.broadcast_to(np.asarray(a, dtype=float), (n,)))
 
         zc = z if z.dtype == np.float64 and z.flags.c_contiguous else np.ascontiguousarray(z, dtype=float)
         return self._instances(vec(u), vec(w), vec(0.0 if f is None else f), zc, *self.kernel_arrays())

@@ -14,8 +14,8 @@ from drawbar.consists.recorder import Event
 
 from .elements import FRICTION_REAL, FRICTION_THEORETICAL
 from .lower import air_dynamic, guard_map, schedule_segments, side_instances
-from .rhs import evaluate as _evaluate
-from .solver import A, B, C, E, PD, advance, dense, flip_peaks, forces_at, locate, step, track_peaks
+from .rhs import evaluate_into, outputs, scratch
+from .solver import A, B, C, E, PD, advance, bracket, dense, flip_peaks, forces_at, step_into, track_peaks
 from .solver import CASCADE, HANDOVER, NO_TRANSITION, STOP, YIELD  # noqa: F401  (re-exported: why advance returned)
 from .solver import SLACK_CLOSED_BUFF, SLACK_CLOSED_DRAFT, SLACK_OPENED
 
@@ -100,6 +100,9 @@ class CompiledSystem:
             direct &= (inst < 0) | (ik[np.maximum(inst, 0), 0] == FRICTION_REAL)
         self._real_gears = direct
         self._in_consist = np.array([k != "contact" for k in conns.contact_kind], dtype=bool)
+        # scratch of the evaluations and steps called from Python (their results are always new arrays)
+        self._tmp, self._stage = scratch(P), outputs(P)
+        self._yi = np.empty(P[2])  # (P[2]: the state size)
         cap = 4096  # events of one advance call
         self._ev = (np.zeros(cap), np.zeros(cap, dtype=np.int64), np.zeros(cap, dtype=np.int64), np.zeros((cap, 3)))
 
@@ -147,24 +150,32 @@ class CompiledSystem:
         return aux
 
     # --- what the integrator calls (each a call into compiled code) -------------------------------
+    def _evaluate(self, t, y):
+        out = outputs(self.P)
+        evaluate_into(t, y, self.P, self.D, out, self._tmp)
+        return out
+
     @_interruptible
     def evaluate(self, t: float, y: np.ndarray):
         self.sync()
-        out = _evaluate(t, y, self.P, self.D)
+        out = self._evaluate(t, y)
         return out[0], self._aux(t, y, out)
 
     @_interruptible
     def step(self, t, y, dy, h, sc, rtol):
         self.sync()
-        y1, K, err, out = step(t, y, dy, h, sc, rtol, self.sys.n, self.P, self.D, A, B, C, E)
+        K, y1, out = np.empty((7, y.size)), np.empty(y.size), outputs(self.P)
+        err = step_into(t, y, dy, h, sc, rtol, self.sys.n, self.P, self.D, A, B, C, E, K, self._yi, y1, self._stage,
+                        out, self._tmp)
         return y1, K, err, self._aux(t + h, y1, out)
 
     @_interruptible
     def locate(self, t0, y0, K, h, g0, g1, cand, tol, b_end=1.0):
+        """``solver.bracket``, then one evaluation at the crossing."""
         self.sync()
-        th, yb, out, fired, n_eval = locate(t0, y0, K, h, g0, g1, cand.astype(np.int64), tol, self.P, self.D, PD,
-                                            b_end)
-        return th, yb, self._aux(t0 + th * h, yb, out), cand[fired], n_eval
+        th, yb, n_eval = bracket(t0, y0, K, h, g0, g1, cand.astype(np.int64), tol, self.P, self.D, PD, float(b_end))
+        out = self._evaluate(t0 + th * h, yb)
+        return th, yb, self._aux(t0 + th * h, yb, out), cand[out[7][cand] > 0], n_eval + 1
 
     @_interruptible
     def dense(self, y0, K, h, theta):

@@ -30,6 +30,7 @@ Block layouts (offsets from the block start ``o``):
 """
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from drawbar.buffers.hydraulic import HYDRAULIC, hydraulic_force, hydraulic_guards
@@ -46,6 +47,10 @@ SERIES = 18
 SERIES_EPS = 1e-7  # buffers.series: the stroke step of the members' stiffness (the rate split)
 BIG = 1e6  # buffers.composite.BIG
 AC_OPEN, AC_CONTACT = 0, 1
+# offsets and member numbers passed as typed integers, not literals: numba compiles a function once more
+# for every literal argument it is called with (a literal 0 and an int64 are two specialisations)
+ROOT = np.int64(0)  # the instance's own block and state start at column 0
+MEMBER_A, MEMBER_B = np.int64(0), np.int64(1)
 
 
 # --- leaves: spring, stack, zone, screw coupling, rubber, hydraulic, empty -------------------------
@@ -191,10 +196,10 @@ def series_split(pf, i, z, u, tx, ty, scratch):
     """``u_A`` with ``f_A(u_A) = f_B(u - u_A)`` on ``[0, u]``: the bracketed Illinois (regula falsi)
     iteration of ``buffers.series.Series._illinois``, to the same tolerances."""
     top = max(u, 0.0)
-    h_lo = _member_force(pf, i, 0, z, 0.0, tx, ty, scratch) - _member_force(pf, i, 1, z, u, tx, ty, scratch)
+    h_lo = _member_force(pf, i, MEMBER_A, z, 0.0, tx, ty, scratch) - _member_force(pf, i, MEMBER_B, z, u, tx, ty, scratch)
     if h_lo >= 0.0:
         return 0.0
-    h_hi = _member_force(pf, i, 0, z, top, tx, ty, scratch) - _member_force(pf, i, 1, z, u - top, tx, ty, scratch)
+    h_hi = _member_force(pf, i, MEMBER_A, z, top, tx, ty, scratch) - _member_force(pf, i, MEMBER_B, z, u - top, tx, ty, scratch)
     if h_hi <= 0.0:
         return top
     lo, hi = 0.0, top
@@ -206,8 +211,8 @@ def series_split(pf, i, z, u, tx, ty, scratch):
         x = lo - h_lo * (hi - lo) / den if den > 0 else 0.5 * (lo + hi)
         if not (lo < x < hi):
             x = 0.5 * (lo + hi)
-        fa = _member_force(pf, i, 0, z, x, tx, ty, scratch)
-        hx = fa - _member_force(pf, i, 1, z, u - x, tx, ty, scratch)
+        fa = _member_force(pf, i, MEMBER_A, z, x, tx, ty, scratch)
+        hx = fa - _member_force(pf, i, MEMBER_B, z, u - x, tx, ty, scratch)
         if hx < 0:
             if side == -1:
                 h_hi *= 0.5
@@ -234,8 +239,8 @@ def series_guards(pf, i, z, u, w, f, g, go, tx, ty, scratch):
     their compliances (``buffers.series.Series._state``)."""
     ua = series_split(pf, i, z, u, tx, ty, scratch)
     ub = u - ua
-    ka = _series_stiffness(pf, i, 0, z, ua, tx, ty, scratch)
-    kb = _series_stiffness(pf, i, 1, z, ub, tx, ty, scratch)
+    ka = _series_stiffness(pf, i, MEMBER_A, z, ua, tx, ty, scratch)
+    kb = _series_stiffness(pf, i, MEMBER_B, z, ub, tx, ty, scratch)
     ks = ka + kb
     wa = w * (kb / ks if ks > 0 else 0.5)
     node_guards(pf, i, int(pf[i, 1]), z, int(pf[i, 2]), ua, wa, f, g, go + int(pf[i, 3]), tx, ty, scratch)
@@ -246,8 +251,8 @@ def series_guards(pf, i, z, u, w, f, g, go, tx, ty, scratch):
 @njit(cache=True)
 def tree_force(pf, i, z, u, w, tx, ty, scratch):
     if pf[i, 0] == SERIES:
-        return _member_force(pf, i, 0, z, series_split(pf, i, z, u, tx, ty, scratch), tx, ty, scratch)
-    return node_force(pf, i, 0, z, 0, u, w, tx, ty, scratch)
+        return _member_force(pf, i, MEMBER_A, z, series_split(pf, i, z, u, tx, ty, scratch), tx, ty, scratch)
+    return node_force(pf, i, ROOT, z, ROOT, u, w, tx, ty, scratch)
 
 
 @njit(cache=True)
@@ -255,7 +260,7 @@ def tree_rest(pf, i, z):
     if pf[i, 0] == SERIES:
         return (node_rest(pf, i, int(pf[i, 1]), z, int(pf[i, 2]))
                 + node_rest(pf, i, int(pf[i, 4]), z, int(pf[i, 5])))
-    return node_rest(pf, i, 0, z, 0)
+    return node_rest(pf, i, ROOT, z, ROOT)
 
 
 @njit(cache=True)
@@ -268,4 +273,4 @@ def tree_guards(pf, i, z, u, w, f, g, go, ng, active, tx, ty, scratch):
     if pf[i, 0] == SERIES:
         series_guards(pf, i, z, u, w, f, g, go, tx, ty, scratch)
         return
-    node_guards(pf, i, 0, z, 0, u, w, f, g, go, tx, ty, scratch)
+    node_guards(pf, i, ROOT, z, ROOT, u, w, f, g, go, tx, ty, scratch)

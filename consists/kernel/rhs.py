@@ -28,6 +28,9 @@ from .elements import (FRICTION_REAL, FRICTION_THEORETICAL, FT_LOCKED, NEVER, SP
                        friction_theoretical, friction_theoretical_bounds, spring)
 
 OPEN = 0
+# typed constants for arguments, not literals: a literal 0 or False compiles the callee once more
+AT_START = np.int64(0)  # guards written from the start of a scratch buffer
+INACTIVE = np.bool_(False)
 
 
 @njit(cache=True, inline="always")
@@ -82,38 +85,37 @@ def band_solve(cb, r):
 
 
 @njit(cache=True)
-def workspace(P):
-    """The arrays one evaluation writes, allocated once: ``(out, tmp)``, ``out`` the evaluation's
-    outputs as :func:`evaluate` returns them, ``tmp`` its scratch."""
+def outputs(P):
+    """The arrays one evaluation writes (``(dy, S, d, dd, a, F_ext, reaction, g, u, w, f, sgn, active, rigid, lo,
+    hi)``, the last three per connection, the five before per element instance), allocated."""
     (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
      gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
      tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
      a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = P
     ni = ik.shape[0]
-    nb = br_body.size
-    ng = n_conn_guards + nb + a_tc.size + a_dc.size
-    out = (np.empty(ny), np.empty(m), np.empty(m), np.empty(m), np.empty(n), np.empty(n), np.empty(n), np.empty(ng),
-           np.empty(ni), np.empty(ni), np.empty(ni), np.empty(ni, dtype=np.int64), np.empty(ni, dtype=np.bool_),
-           np.empty(m, dtype=np.bool_), np.empty(m), np.empty(m))
-    tmp = (np.empty(4), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(q0 - 2 * n - m),
-           np.empty(ny - q0), np.empty(a_vol.size), np.empty(nb), np.empty(n + m))
-    return out, tmp
+    ng = n_conn_guards + br_body.size + a_tc.size + a_dc.size
+    return (np.empty(ny), np.empty(m), np.empty(m), np.empty(m), np.empty(n), np.empty(n), np.empty(n), np.empty(ng),
+            np.empty(ni), np.empty(ni), np.empty(ni), np.empty(ni, dtype=np.int64), np.empty(ni, dtype=np.bool_),
+            np.empty(m, dtype=np.bool_), np.empty(m), np.empty(m))
 
 
-@njit(cache=True, error_model="numpy")
-def evaluate(t, y, P, D):
-    """One evaluation: ``(dy, S, d, dd, a, F_ext, reaction, g, u, w, f, sgn, active, rigid, lo, hi)``,
-    the last three per connection, the five before per element instance (in new arrays; the integration
-    loop writes into its own with :func:`evaluate_into`)."""
-    out, tmp = workspace(P)
-    evaluate_into(t, y, P, D, out, tmp)
-    return out
+@njit(cache=True)
+def scratch(P):
+    """The scratch arrays of one evaluation (any number of evaluations in turn may share them)."""
+    (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
+     ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
+     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
+     tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
+     a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = P
+    return (np.empty(4), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(q0 - 2 * n - m),
+            np.empty(ny - q0), np.empty(a_vol.size), np.empty(br_body.size), np.empty(n + m))
 
 
 @njit(cache=True, error_model="numpy")
 def evaluate_into(t, y, P, D, out, tmp):
-    """:func:`evaluate` into the arrays of a :func:`workspace`: allocates nothing."""
+    """One evaluation into ``out`` (from :func:`outputs`) with the scratch ``tmp`` (from :func:`scratch`):
+    allocates nothing. The wrapper of a call from Python is ``CompiledSystem.evaluate``."""
     (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
      gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
@@ -324,7 +326,7 @@ def guard_values(y, cand, P, D):
         off = off_c[j] if s > 0 else -off_t[j]
         u = s / scale[j] * (d - off)
         w = s / scale[j] * (y[n + rear[j]] - y[n + front[j]])
-        _instance(kind, i, u, w, z, pf, ik, tx, ty, gbuf, 0, a_, scratch)
+        _instance(kind, i, u, w, z, pf, ik, tx, ty, gbuf, AT_START, a_, scratch)
         out[q] = gbuf[c]
     return out, True
 
@@ -351,5 +353,5 @@ def connection_force(j, x_f, x_r, v_f, v_r, P, D, scratch, gbuf):
     if i < 0:
         return 0.0, d, u
     w = s / scale[j] * (v_r - v_f)
-    return s * _instance(ik[i, 0], i, u, w, z, pf, ik, tx, ty, gbuf, 0, False, scratch), d, u
+    return s * _instance(ik[i, 0], i, u, w, z, pf, ik, tx, ty, gbuf, AT_START, INACTIVE, scratch), d, u
 

@@ -13,7 +13,7 @@ from drawbar.consists import integrator as _ref
 
 from drawbar.buffers.friction_real import FRICTION_REAL, friction_real_engage, friction_real_kink, friction_real_reset
 
-from .rhs import connection_force, evaluate, evaluate_into, guard_values, workspace
+from .rhs import connection_force, evaluate_into, guard_values, outputs, scratch
 
 A = np.zeros((6, 6))
 for _i, _row in enumerate(_ref._A):
@@ -40,8 +40,9 @@ def dense(y0, K, h, theta, PD):
 @njit(cache=True, error_model="numpy")
 def step_into(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E, K, yi, y1, stage, out1, tmp):
     """One DOPRI5 step into given arrays, allocating nothing: the stages into ``K`` (7, ny), the new
-    state into ``y1``, the evaluation there into ``out1`` (``yi``, ``stage`` and ``tmp``: scratch, a
-    :func:`~consists.kernel.rhs.workspace`'s). Returns the error norm."""
+    state into ``y1``, the evaluation there into ``out1`` (``yi``, ``stage`` and ``tmp``: scratch; ``stage`` and
+    ``out1`` from :func:`~consists.kernel.rhs.outputs`, ``tmp`` from :func:`~consists.kernel.rhs.scratch`). Returns
+    the error norm."""
     ny = y.size
     K[0] = dy
     for i in range(1, 6):
@@ -73,45 +74,42 @@ def step_into(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E, K, yi, y1, stage, out1
     return err
 
 
-@njit(cache=True, error_model="numpy")
-def step(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E):
-    """One DOPRI5 step in new arrays: ``(y1, K, err, evaluation at y1)``."""
-    ny = y.size
-    K = np.empty((7, ny))
-    yi = np.empty(ny)
-    y1 = np.empty(ny)
-    stage, tmp = workspace(P)
-    out, _ = workspace(P)
-    err = step_into(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E, K, yi, y1, stage, out, tmp)
-    return y1, K, err, out
+@njit(cache=True, inline="always")
+def _evaluate(t, y, P, D):
+    """One evaluation in new arrays (for the rare evaluation outside a step; inlined: no function of its own
+    to compile)."""
+    out = outputs(P)
+    evaluate_into(t, y, P, D, out, scratch(P))
+    return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always")
 def _guards_at(t, y, cand, P, D):
     """Candidate guards at ``(t, y)``: from the state alone when they allow it, else from a full
     evaluation. Returns the values and the number of full evaluations made (0 or 1)."""
     gm, ok = guard_values(y, cand, P, D)
     if ok:
         return gm, 0
-    g = evaluate(t, y, P, D)[7]
+    g = _evaluate(t, y, P, D)[7]
     for q in range(cand.size):
         gm[q] = g[cand[q]]
     return gm, 1
 
 
-@njit(cache=True, error_model="numpy")
-def locate(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
-    """Earliest upward crossing among the candidate guards, on theta in (0, b_end] (``g1``: the guards
-    at ``b_end``, the step's end unless told): :func:`bracket`, then one full evaluation at the crossing.
-    Returns ``(theta, y, evaluation, fired mask, full evaluations)``."""
-    b, yb, n_eval = bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end)
-    out_b = evaluate(t0 + b * h, yb, P, D)
+@njit(cache=True, inline="always")
+def _locate(t0, y0, K, h, g0, g1, cand, tol, P, D, PD):
+    """Earliest upward crossing among the candidate guards on theta in (0, 1]: :func:`bracket`, then one
+    full evaluation at the crossing (``CompiledSystem.locate`` from Python). Returns ``(theta, y,
+    evaluation, fired mask, full evaluations)``."""
+    b, yb, n_eval = bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, 1.0)
+    out_b = _evaluate(t0 + b * h, yb, P, D)
     return b, yb, out_b, out_b[7][cand] > 0, n_eval + 1
 
 
 @njit(cache=True, error_model="numpy")
 def bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
-    """The crossing of :func:`locate` without its evaluation: the vector Illinois iteration of
+    """The earliest upward crossing among the candidate guards on theta in (0, b_end] (``g1``: the guards at
+    ``b_end``), without an evaluation there: the vector Illinois iteration of
     ``Integrator._locate``, with the guards of each trial point computed alone where they can be.
     Returns ``(theta, y there, full evaluations made)``."""
     nc = cand.size
@@ -266,7 +264,7 @@ def flip_peaks(y0, K, h, S0, dd0, rigid0, S1, dd1, rigid1, theta_end, n, P, D, P
     off_c = P[12]
     side, off_t = D[1], D[2]
     m = S0.size
-    nj = 0
+    nj = np.int64(0)  # (typed: a literal 0 would compile flip_thetas once more)
     J = np.empty(m, dtype=np.int64)
     for j in range(m):
         if dd0[j] * dd1[j] < 0 and not rigid0[j] and not rigid1[j]:
@@ -308,6 +306,8 @@ def flip_peaks(y0, K, h, S0, dd0, rigid0, S1, dd1, rigid1, theta_end, n, P, D, P
 
 
 KINK_FORCE_RTOL = _ref.KINK_FORCE_RTOL
+# kinks_before's two uses, as typed booleans (a literal True or False compiles it once for each)
+WHOLE, BEFORE_EVENT = np.bool_(True), np.bool_(False)
 
 
 @njit(cache=True, inline="always")
@@ -391,7 +391,7 @@ def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_
         q = order[r]
         codes[q] = friction_real_reset(pf, gmap[sel[q], 0], 0, z, 0, gmap[sel[q], 1], ue[q], tx, ty)
         kept = kept and codes[q] != 0
-    on = evaluate(t + th_end * h, y_end, P, D)
+    on = _evaluate(t + th_end * h, y_end, P, D)
     n_eval += 1
     gn = on[7]
     for q in range(gn.size):
@@ -444,7 +444,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
     z, side = D[0], D[1]
     track_side, off_c, off_t = D[1], P[12], D[2]
     cap = ev_t.size
-    n_ev = 0
+    n_ev = np.int64(0)  # (typed: a literal 0 would compile kinks_before once more)
     steps = 0
     rejected = 0
     n_eval = 0
@@ -455,9 +455,8 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
     ny = y.size
     K = np.zeros((7, ny))
     yi = np.empty(ny)
-    stage, tmp = workspace(P)
-    ws0, _ = workspace(P)
-    ws1, _ = workspace(P)
+    stage, tmp = outputs(P), scratch(P)
+    ws0, ws1 = outputs(P), outputs(P)
     ys0, ys1 = np.empty(ny), np.empty(ny)
     nxt = 0
     y1, err, out1 = y, 0.0, out
@@ -509,7 +508,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                     cand[c] = q
                     c += 1
             if kinks_whole:
-                kept, on, ne, n_ev1 = kinks_before(t, y, K, h, g, out, cand, 1.0, y1, out1, True, event_tol, refine,
+                kept, on, ne, n_ev1 = kinks_before(t, y, K, h, g, out, cand, 1.0, y1, out1, WHOLE, event_tol, refine,
                                                    gmap, n, P, D, PD, peak_c, t_c, peak_t, t_t, stroke, ev_t, ev_j,
                                                    ev_code, ev_v, n_ev)
                 n_eval += ne
@@ -533,9 +532,9 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                         nj += 1
                 if 0 < nj < nc:
                     jumps = jumps[:nj].copy()
-                    th, ye, oute, fired, ne = locate(t, y, K, h, g, g1, jumps, event_tol / h, P, D, PD)
+                    th, ye, oute, fired, ne = _locate(t, y, K, h, g, g1, jumps, event_tol / h, P, D, PD)
                     n_eval += ne
-                    mixed, on, ne, n_ev1 = kinks_before(t, y, K, h, g, out, cand, th, ye, oute, False, event_tol,
+                    mixed, on, ne, n_ev1 = kinks_before(t, y, K, h, g, out, cand, th, ye, oute, BEFORE_EVENT, event_tol,
                                                         refine, gmap, n, P, D, PD, peak_c, t_c, peak_t, t_t, stroke,
                                                         ev_t, ev_j, ev_code, ev_v, n_ev)
                     n_eval += ne
@@ -546,7 +545,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                         cand = jumps
                         nc = nj
             if not mixed:
-                th, ye, oute, fired, ne = locate(t, y, K, h, g, g1, cand, event_tol / h, P, D, PD)
+                th, ye, oute, fired, ne = _locate(t, y, K, h, g, g1, cand, event_tol / h, P, D, PD)
                 n_eval += ne
                 if refine:
                     flip_peaks(y, K, h, out[1], out[3], out[13], oute[1], oute[3], oute[13], th, n, P, D, PD,
@@ -577,7 +576,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                 if code == 0:
                     return NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled
             t, y = te, ye.copy()
-            out = evaluate(t, y, P, D)
+            out = _evaluate(t, y, P, D)
             n_eval += 1
             g = out[7]
             steps += 1
