@@ -2,7 +2,7 @@
 codes and their one implementation, which lives in the model's own file (``buffers/friction_real.py``,
 ``buffers/spring.py``, ``buffers/friction_theoretical.py``). Registering another one means its kind code
 here, its lowering in :mod:`consists.kernel.lower` (``_ELEMENTS``) and a branch of
-:func:`consists.kernel.rhs.evaluate`'s dispatch."""
+:func:`consists.kernel.rhs.evaluate_into`'s dispatch."""
 from __future__ import annotations
 
 from drawbar.buffers.base import NEVER

@@ -112,10 +112,15 @@ def scratch(P):
             np.empty(ny - q0), np.empty(a_vol.size), np.empty(br_body.size), np.empty(n + m))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def evaluate_into(t, y, P, D, out, tmp):
     """One evaluation into ``out`` (from :func:`outputs`) with the scratch ``tmp`` (from :func:`scratch`):
-    allocates nothing. The wrapper of a call from Python is ``CompiledSystem.evaluate``."""
+    allocates nothing. The wrapper of a call from Python is ``CompiledSystem.evaluate``.
+
+    Compiled without numba's reference counting (``_nrt=False``, numba's flag for a function that allocates
+    nothing): with it, every array taken out of the argument tuples and passed into the models' inlined code
+    was counted up and down, about half of the evaluation's time (PB1: 15.1 -> 7.6 us). So no array is made
+    here, and arrays are copied element by element (a slice assignment needs the runtime)."""
     (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
      gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
@@ -236,7 +241,8 @@ def evaluate_into(t, y, P, D, out, tmp):
         Pext[ext_pos[5]] += f * v[i]
     for q in range(fz_j.size):  # locked connections closing a cycle through the ground: frozen force
         S[fz_j[q]] = fz_f[q]
-    a[:] = Fext
+    for i in range(n):
+        a[i] = Fext[i]
     for j in range(m):
         a[front[j]] += S[j]
         a[rear[j]] -= S[j]
@@ -272,19 +278,22 @@ def evaluate_into(t, y, P, D, out, tmp):
     for b in range(nb):  # the brakes' slip and stop guards (consists/forces/pneumatic.py)
         i = br_body[b]
         g[n_conn_guards + b] = brake_guard(held[b], reaction[i], cap0[b], br_par[b, 2], v[i], bdir[b])
-    dy[:n] = v
-    dy[n:2 * n] = a
+    for i in range(n):
+        dy[i] = v[i]
+        dy[n + i] = a[i]
     for j in range(m):
         dy[2 * n + j] = S[j] * dd[j]
-    dy[2 * n + m:q0] = Pext
-    dy[q0:] = dqa
+    for q in range(q0 - 2 * n - m):
+        dy[2 * n + m + q] = Pext[q]
+    for q in range(nq):
+        dy[q0 + q] = dqa[q]
 
 
 @njit(cache=True)
 def guard_values(y, cand, P, D):
     """The guards ``cand`` only, from the state alone: ``(values, True)``, or ``(_, False)`` when one of
     them needs the whole train (a held brake's reaction, a locked gear's constraint force). Same
-    arithmetic as :func:`evaluate`, so the values are those the full evaluation would give."""
+    arithmetic as :func:`evaluate_into`, so the values are those the full evaluation would give."""
     (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
      gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
@@ -331,12 +340,12 @@ def guard_values(y, cand, P, D):
     return out, True
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def connection_force(j, x_f, x_r, v_f, v_r, P, D, scratch, gbuf):
     """Force ``S``, stroke ``d`` and the engaged element's own stroke ``u`` (0 while open) of compliant
     connection ``j`` from the positions and speeds of its two bodies alone: the same arithmetic as
-    :func:`evaluate` for it (a locked or frozen connection needs the whole train, which callers
-    exclude)."""
+    :func:`evaluate_into` for it (a locked or frozen connection needs the whole train, which callers
+    exclude). Allocates nothing, without reference counting (as :func:`evaluate_into`)."""
     (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
      gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,

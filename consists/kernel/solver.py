@@ -37,14 +37,15 @@ def dense(y0, K, h, theta, PD):
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def step_into(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E, K, yi, y1, stage, out1, tmp):
     """One DOPRI5 step into given arrays, allocating nothing: the stages into ``K`` (7, ny), the new
     state into ``y1``, the evaluation there into ``out1`` (``yi``, ``stage`` and ``tmp``: scratch; ``stage`` and
     ``out1`` from :func:`~consists.kernel.rhs.outputs`, ``tmp`` from :func:`~consists.kernel.rhs.scratch`). Returns
-    the error norm."""
+    the error norm. No reference counting (``_nrt=False``, as :func:`~consists.kernel.rhs.evaluate_into`)."""
     ny = y.size
-    K[0] = dy
+    for q in range(ny):
+        K[0, q] = dy[q]
     for i in range(1, 6):
         for q in range(ny):
             acc = y[q]
@@ -52,7 +53,9 @@ def step_into(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E, K, yi, y1, stage, out1
                 acc += (h * A[i, j]) * K[j, q]
             yi[q] = acc
         evaluate_into(t + C[i] * h, yi, P, D, stage, tmp)
-        K[i] = stage[0]
+        dyi = stage[0]
+        for q in range(ny):
+            K[i, q] = dyi[q]
     for q in range(ny):
         acc = y[q]
         for j in range(6):
@@ -60,7 +63,9 @@ def step_into(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E, K, yi, y1, stage, out1
                 acc += (h * B[j]) * K[j, q]
         y1[q] = acc
     evaluate_into(t + h, y1, P, D, out1, tmp)
-    K[6] = out1[0]
+    dy1 = out1[0]
+    for q in range(ny):
+        K[6, q] = dy1[q]
     err = 0.0
     for q in range(ny):  # positions, speeds and the external forces' states (the work integrals: sc = inf)
         e = 0.0
