@@ -289,26 +289,24 @@ def evaluate_into(t, y, P, D, out, tmp):
         dy[q0 + q] = dqa[q]
 
 
-@njit(cache=True)
-def guard_values(y, cand, P, D):
-    """The guards ``cand`` only, from the state alone: ``(values, True)``, or ``(_, False)`` when one of
-    them needs the whole train (a held brake's reaction, a locked gear's constraint force). Same
-    arithmetic as :func:`evaluate_into`, so the values are those the full evaluation would give."""
+@njit(cache=True, _nrt=False)
+def guard_values(y, cand, P, D, out, scratch, gbuf):
+    """The guards ``cand`` only, from the state alone, into ``out``: True, or False when one of them needs
+    the whole train (a held brake's reaction, a locked gear's constraint force). Same arithmetic as
+    :func:`evaluate_into`, so the values are those the full evaluation would give (``scratch``: 4 floats,
+    ``gbuf``: 64). Allocates nothing, without reference counting (as :func:`evaluate_into`)."""
     (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
      gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
      tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
      a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = P
     z, side, off_t, has_draft, held, bdir, rk, ri, cb, fz_j, fz_f, tr_seg, db_seg, a_vseg, a_vmode, a_vent, a_dist = D
-    out = np.empty(cand.size)
-    scratch = np.empty(4)
-    gbuf = np.empty(64)
     for q in range(cand.size):
         flat = cand[q]
         if flat >= n_conn_guards:  # a brake: sliding -v dir is local, held needs the reaction
             b = flat - n_conn_guards
             if b >= br_body.size or held[b]:  # (a brake pipe's valve: from the full evaluation)
-                return out, False
+                return False
             out[q] = brake_guard(False, 0.0, 0.0, 0.0, y[n + br_body[b]], bdir[b])
             continue
         i, c = gmap[flat, 0], gmap[flat, 1]
@@ -331,13 +329,13 @@ def guard_values(y, cand, P, D):
             continue
         kind = ik[i, 0]
         if kind == FRICTION_THEORETICAL and z[i, 0] == FT_LOCKED:
-            return out, False
+            return False
         off = off_c[j] if s > 0 else -off_t[j]
         u = s / scale[j] * (d - off)
         w = s / scale[j] * (y[n + rear[j]] - y[n + front[j]])
         _instance(kind, i, u, w, z, pf, ik, tx, ty, gbuf, AT_START, a_, scratch)
         out[q] = gbuf[c]
-    return out, True
+    return True
 
 
 @njit(cache=True, _nrt=False)

@@ -89,11 +89,11 @@ def _evaluate(t, y, P, D):
 
 
 @njit(cache=True, inline="always")
-def _guards_at(t, y, cand, P, D):
-    """Candidate guards at ``(t, y)``: from the state alone when they allow it, else from a full
-    evaluation. Returns the values and the number of full evaluations made (0 or 1)."""
-    gm, ok = guard_values(y, cand, P, D)
-    if ok:
+def _guards_at(t, y, cand, P, D, scratch_g, gbuf):
+    """Candidate guards at ``(t, y)`` (new array): from the state alone when they allow it, else from a
+    full evaluation. Returns the values and the number of full evaluations made (0 or 1)."""
+    gm = np.empty(cand.size)
+    if guard_values(y, cand, P, D, gm, scratch_g, gbuf):
         return gm, 0
     g = _evaluate(t, y, P, D)[7]
     for q in range(cand.size):
@@ -126,6 +126,7 @@ def bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
         gb[q] = g1[cand[q]]
     fa = ga.copy()
     fb = gb.copy()
+    scratch_g, gbuf = np.empty(4), np.empty(64)  # guard_values' scratch
     n_eval = 0
     yb = y0
     last = 0
@@ -133,7 +134,7 @@ def bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
     if np.any(ga >= 0):
         mth = min(tol, 0.5 * b_end)
         ym = dense(y0, K, h, mth, PD)
-        gm, ne = _guards_at(t0 + mth * h, ym, cand, P, D)
+        gm, ne = _guards_at(t0 + mth * h, ym, cand, P, D, scratch_g, gbuf)
         n_eval += ne
         if np.any(gm > 0):
             return mth, ym, n_eval
@@ -161,7 +162,7 @@ def bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
                         mth = th
             mth = min(max(mth, a + 0.25 * tol), b - 0.25 * tol)
         ym = dense(y0, K, h, mth, PD)
-        gm, ne = _guards_at(t0 + mth * h, ym, cand, P, D)
+        gm, ne = _guards_at(t0 + mth * h, ym, cand, P, D, scratch_g, gbuf)
         n_eval += ne
         if np.any(gm > 0):
             b, gb, fb, yb, have_b = mth, gm, gm.copy(), ym, True
