@@ -131,6 +131,7 @@ class Integrator:
         self.n_rejected = 0
         self.n_compiled_steps = 0  # of n_steps, those the compiled loop took
         self.n_kinks_in_step = 0  # events that were kinks located inside a step kept whole
+        self.n_passed_in_loop = 0  # passive scheduled times the compiled loop stepped through itself
         self._storm_t0, self._storm_i0 = 0.0, 0
         self._deferred: list[Event] | None = None  # the events of the settle under way
         self._rate_dep = system.conns.rate_dependent()
@@ -535,12 +536,21 @@ class Integrator:
             # for a recorder, no rate-dependent peak sampling there yet)
             fast = (self.compiled_loop and s.kernel is not None and not self._listening
                     and not (opt.refine_peaks and bool(self._rate_dep.any())))
+            passive = self._passive_times(schedule) if fast else {}
             while t < t_end - 1e-12:
                 k = bisect.bisect_right(schedule, t + 1e-12)  # the next scheduled input change
                 t_stop = min(schedule[k], t_end) if k < len(schedule) else t_end
                 h = min(h, opt.max_step_s, t_stop - t)
                 if fast:
-                    why, t, y, dy, aux, h, taken = self._advance(t, y, dy, aux, h, t_stop, t_end)
+                    # passive scheduled times (nothing to apply) are stepped through by the compiled loop
+                    q = k
+                    while q < len(schedule) and schedule[q] < t_end and schedule[q] in passive:
+                        q += 1
+                    t_lim = min(schedule[q], t_end) if q < len(schedule) else t_end
+                    passes = schedule[k:q]
+                    why, t, y, dy, aux, h, taken, n_pass = self._advance(
+                        t, y, dy, aux, h, t_lim, t_end, passes, [passive[ts] for ts in passes])
+                    t_stop = passes[n_pass] if n_pass < len(passes) else t_lim  # the next one not taken
                     g = s.guards(aux)
                     if taken is None:  # its steps are done and tracked
                         if why != YIELD:
@@ -685,20 +695,36 @@ class Integrator:
             return time.perf_counter()
         return last
 
-    def _advance(self, t, y, dy, aux, h, t_stop, t_end):
-        """Steps in the compiled loop (``consists.kernel.solver.advance``): its events logged, its
-        counters added. Returns ``(why, t, y, dy, aux, h, taken)``."""
+    def _passive_times(self, schedule) -> dict[float, int]:
+        """The scheduled times that only one external force has and that change nothing there
+        (``ExternalForce.schedule_is_passive``), each with that force's index: the compiled loop steps
+        through them itself."""
+        ext = self.sys.external
+        times = [np.asarray(fe.schedule_s, dtype=float) for fe in ext]
+        out = {}
+        for ts in schedule:
+            owners = [k for k, a in enumerate(times) if a.size and np.min(np.abs(a - ts)) < 1e-12]
+            if len(owners) == 1 and ext[owners[0]].schedule_is_passive():
+                out[ts] = owners[0]
+        return out
+
+    def _advance(self, t, y, dy, aux, h, t_stop, t_end, passes=(), owners=()):
+        """Steps in the compiled loop (``consists.kernel.solver.advance``) up to ``t_stop``, through the
+        passive scheduled times ``passes`` (of the external forces ``owners``): its events logged, its
+        counters added. Returns ``(why, t, y, dy, aux, h, taken, passes taken)``."""
         peaks = (self._peak_c, self._t_c, self._peak_t, self._t_t, self._stroke)
-        why, t, y, dy, aux, h, events, steps, rejected, n_eval, taken, inside = self.sys.kernel.advance(
-            t, y, dy, aux, h, t_stop, t_end, self.opt, self.err_scale, peaks, self.kinks_whole)
+        why, t, y, dy, aux, h, events, steps, rejected, n_eval, taken, inside, n_pass = self.sys.kernel.advance(
+            t, y, dy, aux, h, t_stop, t_end, self.opt, self.err_scale, peaks, self.kinks_whole, passes=passes,
+            pass_owner=owners)
         self.n_kinks_in_step += inside
+        self.n_passed_in_loop += n_pass
         self.n_steps += steps
         self.n_compiled_steps += steps
         self.n_rejected += rejected
         self.n_eval += n_eval
         for e in events:
             self._log(e)
-        return why, t, y, dy, aux, h, taken
+        return why, t, y, dy, aux, h, taken, n_pass
 
     def _step(self, t, y, dy, h):
         if self.sys.kernel is not None:
@@ -748,6 +774,7 @@ class Integrator:
             stats=stats, events=self.events, energy=energy,
             counters={"steps": self.n_steps, "rejected": self.n_rejected, "evaluations": self.n_eval,
                       "events": len(self.events), "compiled_loop_steps": self.n_compiled_steps,
-                      "kinks_inside_steps": self.n_kinks_in_step},
+                      "kinks_inside_steps": self.n_kinks_in_step,
+                      "scheduled_passed_in_compiled_loop": self.n_passed_in_loop},
             stored_J=stored, dissipated_J=dissipated, external_work_J=Wext.copy(),
         )

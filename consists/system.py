@@ -49,6 +49,12 @@ class ExternalForce:
     def on_schedule(self, t: float) -> str:
         return "schedule"
 
+    def schedule_is_passive(self) -> bool:
+        """True when ``on_schedule`` changes nothing: its times only mark where the force's course in time
+        has a kink (a brake signal's ramp starting or ending). The compiled loop then steps to such a
+        time, logs its event and goes on, without returning to Python."""
+        return False
+
     def stuck(self) -> np.ndarray | None:
         """Mask of bodies this force holds at rest, or None."""
         return None

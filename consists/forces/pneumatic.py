@@ -176,6 +176,9 @@ class PneumaticBrakes(ExternalForce):
         out[self.bodies] = self._eval(t, v[self.bodies], q)[2]
         return out
 
+    def schedule_is_passive(self) -> bool:
+        return self.air is None  # the ramps are functions of time; a pipe's valve commands change its state
+
     def on_schedule(self, t):
         if self.air is not None and self.air.on_schedule(t):
             return "brake_valve"

@@ -17,7 +17,7 @@ from .lower import air_dynamic, guard_map, schedule_segments, side_instances
 from .rhs import evaluate_into, outputs, scratch
 from .solver import A, B, C, E, PD, advance, bracket, dense, flip_peaks, forces_at, step_into, track_peaks
 from .solver import CASCADE, HANDOVER, NO_TRANSITION, STOP, YIELD  # noqa: F401  (re-exported: why advance returned)
-from .solver import SLACK_CLOSED_BUFF, SLACK_CLOSED_DRAFT, SLACK_OPENED
+from .solver import SCHEDULE_PASSED, SLACK_CLOSED_BUFF, SLACK_CLOSED_DRAFT, SLACK_OPENED
 
 # the event kinds advance logs by code: a real friction gear's, the connection wrapper's
 _EVENT_KINDS = {**FRICTION_REAL_EVENTS, SLACK_CLOSED_BUFF: "slack_closed_buff", SLACK_CLOSED_DRAFT: "slack_closed_draft",
@@ -195,7 +195,8 @@ class CompiledSystem:
         return forces_at(y0, K, h, thetas, J, self.sys.n, self.P, self.D, PD)
 
     @_interruptible
-    def advance(self, t, y, dy, aux, h, t_stop, t_end, opt, err_scale, peaks, kinks_whole=True, max_steps=2000):
+    def advance(self, t, y, dy, aux, h, t_stop, t_end, opt, err_scale, peaks, kinks_whole=True, max_steps=2000,
+                passes=(), pass_owner=()):
         """Steps in compiled code while every event is a real friction gear's kink (``solver.advance``):
         ``(why, t, y, dy, aux, h, events, steps, rejected, evaluations, step, kinks kept inside steps)`` with ``step`` the
         ``(y1, K, err, aux1)`` of a step handed over to the caller (``why == HANDOVER``), else None. The
@@ -206,10 +207,13 @@ class CompiledSystem:
         # the slack events advance may apply itself: a coupling (not faces that have not coupled yet) whose
         # gears are real friction gears
         slack_ok = self._real_gears & (self._in_consist | conns.coupled)
-        r = advance(t, y, dy, aux.kernel_out, h, t_stop, t_end, opt.max_step_s, max_steps, err_scale, opt.rtol,
+        passes = np.asarray(passes, dtype=float)
+        pass_owner = np.asarray(pass_owner, dtype=np.int64)
+        r = advance(t, y, dy, aux.kernel_out, h, t_stop, t_end, passes, pass_owner, opt.max_step_s, max_steps,
+                    err_scale, opt.rtol,
                     opt.event_tol_s, opt.refine_peaks, kinks_whole, self.gmap, slack_ok, self.buff_inst, self.draft_inst,
                     self.sys.n, self.P, self.D, A, B, C, E, PD, *peaks, ev_t, ev_j, ev_code, ev_v)
-        why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, inside = r
+        why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, inside, n_pass = r
         events = []
         if n_ev:  # the modes and sides it changed, back into the connection set
             for a, b, g in self._zs:
@@ -221,13 +225,18 @@ class CompiledSystem:
                 if ev_code[q] == 0:
                     continue
                 j = int(ev_j[q])
+                if ev_code[q] == SCHEDULE_PASSED:  # the external force names its own event (it changes nothing)
+                    fe = self.sys.external[j]
+                    events.append(Event(t=float(ev_t[q]), element=fe.name, kind=fe.on_schedule(float(ev_t[q])),
+                                        values={}))
+                    continue
                 events.append(Event(t=float(ev_t[q]), element=names[j], kind=_EVENT_KINDS[int(ev_code[q])],
                                     values={"force_N": float(ev_v[q, 0]), "stroke_m": float(ev_v[q, 1]),
                                             "stroke_rate_mps": float(ev_v[q, 2])}))
         if why == NO_TRANSITION:
             raise RuntimeError(f"friction_real: a guard fired that its mode has no transition for, at t = {t:.9f} s")
         taken = (y1, K, err, self._aux(t + h, y1, out1)) if why == HANDOVER else None
-        return why, t, y, dy, self._aux(t, y, out), h, events, steps, rejected, n_eval, taken, inside
+        return why, t, y, dy, self._aux(t, y, out), h, events, steps, rejected, n_eval, taken, inside, n_pass
 
     @_interruptible
     def track_peaks(self, aux, peak_c, t_c, peak_t, t_t, stroke):

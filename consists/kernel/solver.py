@@ -257,6 +257,7 @@ PEAK_NEAR = _ref.Integrator.PEAK_NEAR
 STOP, YIELD, HANDOVER, CASCADE = _ref.STOP, _ref.YIELD, _ref.HANDOVER, _ref.CASCADE  # why advance returned
 NO_TRANSITION = 4
 SLACK_CLOSED_BUFF, SLACK_CLOSED_DRAFT, SLACK_OPENED = 101, 102, 103  # advance's event codes of the wrapper
+SCHEDULE_PASSED = 104  # a passive scheduled time stepped through (ev_j: the external force's index)
 
 
 @njit(cache=True)
@@ -428,7 +429,8 @@ def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_
 
 
 @njit(cache=True, error_model="numpy")
-def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, event_tol, refine, kinks_whole,
+def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_steps, sc, rtol, event_tol, refine,
+            kinks_whole,
             gmap, slack_ok, buff_inst, draft_inst, n, P, D, A, B, C, E, PD, peak_c, t_c, peak_t, t_t, stroke,
             ev_t, ev_j, ev_code, ev_v):
     """Steps of ``Integrator.run`` without returning to Python, while every event is a kink of a real
@@ -438,8 +440,13 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
     the reset (``buffers.friction_real.friction_real_reset``; the connection wrapper's side, the gear
     engaged from its initial state), one evaluation at the event.
 
+    ``passes``: the passive scheduled times before ``t_stop`` (``ExternalForce.schedule_is_passive``, of
+    the external force ``pass_owner``), in order: a step ends exactly at each, which is then logged
+    (``SCHEDULE_PASSED``) and evaluated afresh, as the Python loop's ``_scheduled`` does.
+
     ``out``: the evaluation at ``(t, y)``. Returns ``(why, t, y, dy, evaluation at (t, y), h, events,
-    steps, rejected, evaluations, y1, K, err, evaluation at y1)``: ``why`` is ``STOP`` at ``t_stop`` (a
+    steps, rejected, evaluations, y1, K, err, evaluation at y1, kinks kept inside steps, passes
+    taken)``: ``why`` is ``STOP`` at ``t_stop`` (a
     step that ends at a scheduled input change before ``t_end`` is not tracked: the caller applies the
     change, settles and samples), ``YIELD`` after ``max_steps`` steps or with a full event buffer,
     ``HANDOVER`` when the step just taken (``y1, K, err``) has an event of another kind or a non-finite
@@ -467,6 +474,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
     nxt = 0
     y1, err, out1 = y, 0.0, out
     why = YIELD
+    p = np.int64(0)  # passes taken
     while True:
         if t >= t_stop - 1e-12:
             why = STOP
@@ -474,7 +482,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
         if steps >= max_steps or n_ev + 8 > cap:
             why = YIELD
             break
-        h = min(h, max_step, t_stop - t)
+        h = min(h, max_step, (passes[p] if p < passes.size else t_stop) - t)
         y1 = ys0 if nxt == 0 else ys1
         out1 = ws0 if nxt == 0 else ws1
         err = step_into(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E, K, yi, y1, stage, out1, tmp)
@@ -485,7 +493,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                 finite = False
                 break
         if not finite:
-            return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled
+            return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled, p
         if err > 1.0:
             rejected += 1
             h *= max(0.2, 0.9 * err ** -0.2)
@@ -503,7 +511,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                 elif ik[gmap[q, 0], 0] != FRICTION_REAL:  # not a friction_real gear evaluated directly
                     kinks = False
         if nc > 0 and not kinks:
-            return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled
+            return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled, p
         grow = min(5.0, 0.9 * max(err, 1e-10) ** -0.2)
         kept = False
         if nc > 0:
@@ -527,7 +535,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                     h *= grow
         if nc > 0 and not kept:
             if n_ev + nc > cap:
-                return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled
+                return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled, p
             mixed = False
             if kinks_whole:  # kinks before the earliest other event: relabelled, the step ends at that event
                 nj = 0
@@ -580,7 +588,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
                 ev_v[n_ev, 0], ev_v[n_ev, 1], ev_v[n_ev, 2] = oute[1][j], oute[2][j], oute[3][j]
                 n_ev += 1
                 if code == 0:
-                    return NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled
+                    return NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled, p
             t, y = te, ye.copy()
             out = _evaluate(t, y, P, D)
             n_eval += 1
@@ -607,5 +615,23 @@ def advance(t, y, dy, out, h, t_stop, t_end, max_step, max_steps, sc, rtol, even
         if abs(t - t_stop) < 1e-12 and t_stop < t_end:
             why = STOP  # a scheduled input changes here: the caller applies it, settles and samples
             break
+        if p < passes.size and abs(t - passes[p]) < 1e-12:  # a passive one: logged, then settled as there
+            t = passes[p]
+            ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = t, pass_owner[p], SCHEDULE_PASSED
+            ev_v[n_ev, 0], ev_v[n_ev, 1], ev_v[n_ev, 2] = 0.0, 0.0, 0.0
+            n_ev += 1
+            p += 1
+            out = _evaluate(t, y, P, D)
+            n_eval += 1
+            g = out[7]
+            dy = out[0]
+            positive = False
+            for q in range(g.size):
+                if g[q] > 0:
+                    positive = True
+                    break
+            if positive:
+                why = CASCADE
+                break
         track_peaks(t, out[1], out[2], track_side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke)
-    return why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled
+    return why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled, p

@@ -67,6 +67,9 @@ def test_the_compiled_loop_takes_the_same_steps(name):
     kinds = {e.kind for e in fast.events}
     if min_share > 0:
         assert {"reversal", "on_loading", "on_unloading"} <= kinds, kinds
+    if "brake_signal" in kinds:  # the signal's arrivals (nothing to apply) are stepped through in compiled code
+        assert fast.counters["scheduled_passed_in_compiled_loop"] > 0, fast.counters
+        assert slow.counters["scheduled_passed_in_compiled_loop"] == 0
 
 
 @pytest.mark.parametrize("kL,kU", [(20e6, 5e6), (25.7e6, 2.85e6)])
