@@ -196,10 +196,12 @@ def series_split(pf, i, z, u, tx, ty, scratch):
     """``u_A`` with ``f_A(u_A) = f_B(u - u_A)`` on ``[0, u]``: the bracketed Illinois (regula falsi)
     iteration of ``buffers.series.Series._illinois``, to the same tolerances."""
     top = max(u, 0.0)
-    h_lo = _member_force(pf, i, MEMBER_A, z, 0.0, tx, ty, scratch) - _member_force(pf, i, MEMBER_B, z, u, tx, ty, scratch)
+    h_lo = (_member_force(pf, i, MEMBER_A, z, 0.0, tx, ty, scratch)
+            - _member_force(pf, i, MEMBER_B, z, u, tx, ty, scratch))
     if h_lo >= 0.0:
         return 0.0
-    h_hi = _member_force(pf, i, MEMBER_A, z, top, tx, ty, scratch) - _member_force(pf, i, MEMBER_B, z, u - top, tx, ty, scratch)
+    h_hi = (_member_force(pf, i, MEMBER_A, z, top, tx, ty, scratch)
+            - _member_force(pf, i, MEMBER_B, z, u - top, tx, ty, scratch))
     if h_hi <= 0.0:
         return top
     lo, hi = 0.0, top

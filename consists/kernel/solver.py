@@ -318,6 +318,15 @@ WHOLE, BEFORE_EVENT = np.bool_(True), np.bool_(False)
 
 
 @njit(cache=True, inline="always")
+def _any_positive(g):
+    """Some guard is positive (a cascade: the caller settles there)."""
+    for q in range(g.size):
+        if g[q] > 0:
+            return True
+    return False
+
+
+@njit(cache=True, inline="always")
 def _connection_of(q, gmap, ik):
     """The connection of connection guard ``q`` (a wrapper's slack guard or one of its element's)."""
     return q // 2 if gmap[q, 0] < 0 else ik[gmap[q, 0], 1]
@@ -588,19 +597,15 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                 ev_v[n_ev, 0], ev_v[n_ev, 1], ev_v[n_ev, 2] = oute[1][j], oute[2][j], oute[3][j]
                 n_ev += 1
                 if code == 0:
-                    return NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled, p
+                    return (NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1,
+                            straddled, p)
             t, y = te, ye.copy()
             out = _evaluate(t, y, P, D)
             n_eval += 1
             g = out[7]
             steps += 1
             h *= min(grow, 1.0)  # the error estimate was of a step that ran past the event in the old mode
-            positive = False
-            for q in range(g.size):
-                if g[q] > 0:
-                    positive = True
-                    break
-            if positive:
+            if _any_positive(g):
                 why = CASCADE
                 break
             dy = out[0]
@@ -625,12 +630,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
             n_eval += 1
             g = out[7]
             dy = out[0]
-            positive = False
-            for q in range(g.size):
-                if g[q] > 0:
-                    positive = True
-                    break
-            if positive:
+            if _any_positive(g):
                 why = CASCADE
                 break
         track_peaks(t, out[1], out[2], track_side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke)
