@@ -621,11 +621,16 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
             why = STOP  # a scheduled input changes here: the caller applies it, settles and samples
             break
         if p < passes.size and abs(t - passes[p]) < 1e-12:  # a passive one: logged, then settled as there
+            if n_ev >= cap:
+                why = STOP  # no room to log it: the caller applies it as any scheduled change
+                break
             t = passes[p]
             ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = t, pass_owner[p], SCHEDULE_PASSED
             ev_v[n_ev, 0], ev_v[n_ev, 1], ev_v[n_ev, 2] = 0.0, 0.0, 0.0
             n_ev += 1
             p += 1
+            while p < passes.size and passes[p] <= t + 1e-12:
+                p += 1  # times closer than that are one (the Python loop's next stop is past t + 1e-12)
             out = _evaluate(t, y, P, D)
             n_eval += 1
             g = out[7]

@@ -39,13 +39,35 @@ def _real_gears_everywhere(doc):
     return doc
 
 
+def near_duplicate_passes() -> dict:
+    """The shortened PB1 train braked in service and released 8 s later, as the wagons' ramps end: each
+    wagon's ramp end and its release arrival are computed in different orders, so several pairs of
+    scheduled times lie closer than 1e-12 s, which the Python loop takes as one stop."""
+    doc = aar_freight()
+    doc["forces"]["brake_pipes"][0]["applications"] = [{"t_s": 0.7, "kind": "service", "level": 1.0},
+                                                       {"t_s": 8.7, "kind": "release"}]
+    doc["run"]["t_end_s"] = 15.0
+    return doc
+
+
 CASES = {
     "aar freight to standstill": (aar_freight(), 0.5),
     "unlike real gears in series": (unlike_real_gears(), 0.0),  # a series is a tree: every kink handed over
     "theoretical gears (locks)": (example("freight_emergency_braking.toml", 8.0), 0.0),
     "real gears, traction notches": (_real_gears_everywhere(traction_then_dynamic_brake()), 0.3),
     "real gears, shunting impact": (_real_gears_everywhere(example("shunting_impact.toml", 4.0)), 0.3),
+    "brake released as its ramps end": (near_duplicate_passes(), 0.3),
 }
+
+
+def test_the_released_brake_case_has_scheduled_times_closer_than_the_tolerance():
+    """What the case "brake released as its ramps end" is for: pairs of passive scheduled times closer
+    than 1e-12 s, one stop for the Python loop, so one for the compiled loop too (one event each)."""
+    sc = validate(near_duplicate_passes())
+    system, _ = build(sc)
+    times = np.array(sorted({float(ts) for fe in system.external for ts in fe.schedule_s}))
+    gaps = np.diff(times)
+    assert np.count_nonzero((gaps > 0) & (gaps < 1e-12)) >= 2
 
 
 @pytest.mark.parametrize("name", list(CASES))
