@@ -526,6 +526,7 @@ class Integrator:
         y = s.initial_y()
         status, reason = "complete", ""
         schedule = sorted({float(ts) for fe in s.external for ts in fe.schedule_s if 0 < ts < t_end})
+        self._schedules = [np.asarray(fe.schedule_s, dtype=float) for fe in s.external]
         ke0 = s.kinetic(y[s.n : 2 * s.n])
         try:
             dy, aux, g = self._settle(t, y)
@@ -681,10 +682,10 @@ class Integrator:
         if not (abs(t - t_stop) < 1e-12 and t_stop < t_end):
             return t, dy, aux, g
         t = t_stop
-        for fe in s.external:
-            if any(abs(ts - t) < 1e-12 for ts in fe.schedule_s):
-                self._event(t, -1, fe.on_schedule(t), aux, name=fe.name)
-                s.state_version += 1  # its input changed (a compiled kernel re-reads it)
+        for k in self._schedule_owners(t):
+            fe = s.external[k]
+            self._event(t, -1, fe.on_schedule(t), aux, name=fe.name)
+            s.state_version += 1  # its input changed (a compiled kernel re-reads it)
         dy, aux, g = self._settle(t, y)
         return t, dy, aux, g
 
@@ -695,16 +696,18 @@ class Integrator:
             return time.perf_counter()
         return last
 
+    def _schedule_owners(self, t: float) -> list[int]:
+        """The external forces (their indices) with a scheduled time within 1e-12 s of ``t``."""
+        return [k for k, times in enumerate(self._schedules) if times.size and np.min(np.abs(times - t)) < 1e-12]
+
     def _passive_times(self, schedule) -> dict[float, int]:
         """The scheduled times that only one external force has and that change nothing there
         (``ExternalForce.schedule_is_passive``), each with that force's index: the compiled loop steps
         through them itself."""
-        ext = self.sys.external
-        times = [np.asarray(fe.schedule_s, dtype=float) for fe in ext]
         out = {}
         for ts in schedule:
-            owners = [k for k, a in enumerate(times) if a.size and np.min(np.abs(a - ts)) < 1e-12]
-            if len(owners) == 1 and ext[owners[0]].schedule_is_passive():
+            owners = self._schedule_owners(ts)
+            if len(owners) == 1 and self.sys.external[owners[0]].schedule_is_passive():
                 out[ts] = owners[0]
         return out
 

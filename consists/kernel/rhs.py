@@ -84,17 +84,23 @@ def band_solve(cb, r):
         r[j] = acc / cb[0, j]
 
 
-@njit(cache=True)
-def outputs(P):
-    """The arrays one evaluation writes (``(dy, S, d, dd, a, F_ext, reaction, g, u, w, f, sgn, active, rigid, lo,
-    hi)``, the last three per connection, the five before per element instance), allocated."""
+@njit(cache=True, inline="always")
+def _sizes(P):
+    """``(n, m, ny, q0, n_inst, n_guards, n_brakes, n_air_volumes)`` of a lowered train."""
     (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
      gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
      tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
      a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = P
-    ni = ik.shape[0]
-    ng = n_conn_guards + br_body.size + a_tc.size + a_dc.size
+    return (n, m, ny, q0, ik.shape[0], n_conn_guards + br_body.size + a_tc.size + a_dc.size, br_body.size,
+            a_vol.size)
+
+
+@njit(cache=True)
+def outputs(P):
+    """The arrays one evaluation writes (``(dy, S, d, dd, a, F_ext, reaction, g, u, w, f, sgn, active, rigid, lo,
+    hi)``, the last three per connection, the five before per element instance), allocated."""
+    n, m, ny, q0, ni, ng, nb, na = _sizes(P)
     return (np.empty(ny), np.empty(m), np.empty(m), np.empty(m), np.empty(n), np.empty(n), np.empty(n), np.empty(ng),
             np.empty(ni), np.empty(ni), np.empty(ni), np.empty(ni, dtype=np.int64), np.empty(ni, dtype=np.bool_),
             np.empty(m, dtype=np.bool_), np.empty(m), np.empty(m))
@@ -103,13 +109,9 @@ def outputs(P):
 @njit(cache=True)
 def scratch(P):
     """The scratch arrays of one evaluation (any number of evaluations in turn may share them)."""
-    (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
-     ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
-     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
-     tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
-     a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = P
+    n, m, ny, q0, ni, ng, nb, na = _sizes(P)
     return (np.empty(4), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(q0 - 2 * n - m),
-            np.empty(ny - q0), np.empty(a_vol.size), np.empty(br_body.size), np.empty(n + m))
+            np.empty(ny - q0), np.empty(na), np.empty(nb), np.empty(n + m))
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)

@@ -80,11 +80,11 @@ def step_into(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E, K, yi, y1, stage, out1
 
 
 @njit(cache=True, inline="always")
-def _evaluate(t, y, P, D):
-    """One evaluation in new arrays (for the rare evaluation outside a step; inlined: no function of its own
-    to compile)."""
+def _evaluate(t, y, P, D, tmp):
+    """One evaluation into new output arrays, with the scratch ``tmp`` (for the evaluations outside a step;
+    inlined: no function of its own to compile)."""
     out = outputs(P)
-    evaluate_into(t, y, P, D, out, scratch(P))
+    evaluate_into(t, y, P, D, out, tmp)
     return out
 
 
@@ -95,19 +95,19 @@ def _guards_at(t, y, cand, P, D, scratch_g, gbuf):
     gm = np.empty(cand.size)
     if guard_values(y, cand, P, D, gm, scratch_g, gbuf):
         return gm, 0
-    g = _evaluate(t, y, P, D)[7]
+    g = _evaluate(t, y, P, D, scratch(P))[7]  # (rare: a held brake or a locked gear among them)
     for q in range(cand.size):
         gm[q] = g[cand[q]]
     return gm, 1
 
 
 @njit(cache=True, inline="always")
-def _locate(t0, y0, K, h, g0, g1, cand, tol, P, D, PD):
+def _locate(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, tmp):
     """Earliest upward crossing among the candidate guards on theta in (0, 1]: :func:`bracket`, then one
     full evaluation at the crossing (``CompiledSystem.locate`` from Python). Returns ``(theta, y,
     evaluation, fired mask, full evaluations)``."""
     b, yb, n_eval = bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, 1.0)
-    out_b = _evaluate(t0 + b * h, yb, P, D)
+    out_b = _evaluate(t0 + b * h, yb, P, D, tmp)
     return b, yb, out_b, out_b[7][cand] > 0, n_eval + 1
 
 
@@ -340,7 +340,7 @@ def _is_kink(q, gmap, ik, pf, z):
 
 
 @njit(cache=True, error_model="numpy")
-def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_tol, refine, gmap, n, P, D, PD,
+def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_tol, refine, gmap, n, P, D, PD, tmp,
                  peak_c, t_c, peak_t, t_t, stroke, ev_t, ev_j, ev_code, ev_v, n_ev):
     """The kinks of real friction gears among the events ``cand`` of an accepted step that cross before
     ``th_end`` (the step's end when ``whole``, else the earliest other event, located by the caller;
@@ -407,7 +407,7 @@ def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_
         q = order[r]
         codes[q] = friction_real_reset(pf, gmap[sel[q], 0], 0, z, 0, gmap[sel[q], 1], ue[q], tx, ty)
         kept = kept and codes[q] != 0
-    on = _evaluate(t + th_end * h, y_end, P, D)
+    on = _evaluate(t + th_end * h, y_end, P, D, tmp)
     n_eval += 1
     gn = on[7]
     for q in range(gn.size):
@@ -532,7 +532,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                     c += 1
             if kinks_whole:
                 kept, on, ne, n_ev1 = kinks_before(t, y, K, h, g, out, cand, 1.0, y1, out1, WHOLE, event_tol, refine,
-                                                   gmap, n, P, D, PD, peak_c, t_c, peak_t, t_t, stroke, ev_t, ev_j,
+                                                   gmap, n, P, D, PD, tmp, peak_c, t_c, peak_t, t_t, stroke, ev_t, ev_j,
                                                    ev_code, ev_v, n_ev)
                 n_eval += ne
                 if kept:
@@ -555,10 +555,10 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                         nj += 1
                 if 0 < nj < nc:
                     jumps = jumps[:nj].copy()
-                    th, ye, oute, fired, ne = _locate(t, y, K, h, g, g1, jumps, event_tol / h, P, D, PD)
+                    th, ye, oute, fired, ne = _locate(t, y, K, h, g, g1, jumps, event_tol / h, P, D, PD, tmp)
                     n_eval += ne
                     mixed, on, ne, n_ev1 = kinks_before(t, y, K, h, g, out, cand, th, ye, oute, BEFORE_EVENT, event_tol,
-                                                        refine, gmap, n, P, D, PD, peak_c, t_c, peak_t, t_t, stroke,
+                                                        refine, gmap, n, P, D, PD, tmp, peak_c, t_c, peak_t, t_t, stroke,
                                                         ev_t, ev_j, ev_code, ev_v, n_ev)
                     n_eval += ne
                     if mixed:
@@ -568,7 +568,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                         cand = jumps
                         nc = nj
             if not mixed:
-                th, ye, oute, fired, ne = _locate(t, y, K, h, g, g1, cand, event_tol / h, P, D, PD)
+                th, ye, oute, fired, ne = _locate(t, y, K, h, g, g1, cand, event_tol / h, P, D, PD, tmp)
                 n_eval += ne
                 if refine:
                     flip_peaks(y, K, h, out[1], out[3], out[13], oute[1], oute[3], oute[13], th, n, P, D, PD,
@@ -600,7 +600,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                     return (NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1,
                             straddled, p)
             t, y = te, ye.copy()
-            out = _evaluate(t, y, P, D)
+            out = _evaluate(t, y, P, D, tmp)
             n_eval += 1
             g = out[7]
             steps += 1
@@ -631,7 +631,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
             p += 1
             while p < passes.size and passes[p] <= t + 1e-12:
                 p += 1  # times closer than that are one (the Python loop's next stop is past t + 1e-12)
-            out = _evaluate(t, y, P, D)
+            out = _evaluate(t, y, P, D, tmp)
             n_eval += 1
             g = out[7]
             dy = out[0]
