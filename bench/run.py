@@ -1,6 +1,6 @@
 """Benchmarks PB1..PB4 (issue 8), PB5 (issue 12, scaling with train length), PB6 (issue 19, PB1 with the
-pneumatic brake pipe) and ANCHOR (issue 13, against a
-fixed-step loop): each prints wall time, simulated time, real-time factor, peak memory,
+pneumatic brake pipe), CRASH (issue 13, the crash cases and unlike gears in series against PB1's cost
+per vehicle-second) and ANCHOR (issue 13, against a fixed-step loop): each prints wall time, simulated time, real-time factor, peak memory,
 the ratio against a baseline run in the same process, and the accuracy figure (change of the peak
 coupler force against the same run at a 10x tighter tolerance).
 
@@ -362,6 +362,45 @@ def bench_pb6(quick: bool) -> dict:
     }
 
 
+def _example(name: str) -> dict:
+    return tomllib.loads((ROOT / "examples" / name).read_text())
+
+
+def crash_docs(quick: bool) -> dict:
+    """The crash presets and the PB1 train with unlike gears at the loco-wagon interfaces (a ``series``
+    each): real gears of two kinds, and a real gear against the wagons' theoretical gears, which lock."""
+    docs = {name: _example(f"{name}.toml") for name in
+            ("en15227_s1_identical_units", "en15227_s2_80t_wagon", "en15227_s3_15t_obstacle")}
+    unlike = pb1_doc(quick)
+    unlike["vehicles"]["loco"]["gear"] = "tf880-class"
+    docs["PB1 train, TF-880 locos"] = unlike
+    lockable = pb1_doc(quick)
+    lockable["vehicles"]["wagon"]["gear"] = "mt2-theoretical"
+    docs["PB1 train, MT-2 theoretical wagons"] = lockable
+    if quick:
+        for d in docs.values():
+            d["run"]["t_end_s"] = min(d["run"]["t_end_s"], 0.2)
+    return docs
+
+
+def bench_crash(quick: bool) -> dict:
+    """The crash cases and freight trains with unlike gears in series (issue 13: all on the compiled path,
+    within 2x of PB1's cost per vehicle per simulated second): each one's cost per vehicle-second as a
+    ratio to PB1's, measured in this process."""
+    _run(pb1_doc(True))  # first-use costs of this process out of the timing
+    pb1, system, wall = _best(pb1_doc(quick))
+    base = 1e6 * wall / (system.n * pb1.t_end_s)
+    rows = []
+    for name, doc in crash_docs(quick).items():
+        result, system, wall = _best(doc)
+        cost = 1e6 * wall / (system.n * result.t_end_s)
+        rows.append({"case": name, "kernel": result.kernel, "vehicles": system.n, "sim_s": result.t_end_s,
+                     "wall_s": wall, "events": len(result.events), "us_per_vehicle_sim_s": cost,
+                     "cost_ratio_vs_pb1": cost / base})
+    return {"name": "CRASH crash cases and unlike gears in series, per vehicle-second", "baseline": "PB1",
+            "baseline_us_per_vehicle_sim_s": base, "rows": rows, "peak_rss_mb": _rss_mb()}
+
+
 def bench_anchor(quick: bool) -> dict:
     """Drawbar against the fixed-step anchor (bench/anchor.py): the PB1 chain with theoretical friction
     gears, semi-implicit Euler at dt 1e-4 s in numba; the goal is a cost ratio below 1 (issue 13)."""
@@ -371,7 +410,7 @@ def bench_anchor(quick: bool) -> dict:
 
 
 BENCHES = {"PB1": bench_pb1, "PB2": bench_pb2, "PB3": bench_pb3, "PB4": bench_pb4, "PB5": bench_pb5,
-           "PB6": bench_pb6, "ANCHOR": bench_anchor}
+           "PB6": bench_pb6, "CRASH": bench_crash, "ANCHOR": bench_anchor}
 
 
 def _fmt(r: dict) -> str:
@@ -390,7 +429,7 @@ def _fmt(r: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="tiny sizes (CI smoke)")
-    ap.add_argument("--only", default="PB1,PB2,PB3,PB4,PB5,PB6,ANCHOR")
+    ap.add_argument("--only", default="PB1,PB2,PB3,PB4,PB5,PB6,CRASH,ANCHOR")
     ap.add_argument("--json", help="write the figures to this file")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)

@@ -93,6 +93,14 @@ def family_of(p: ElementParams) -> type["Element"]:
     return type(p).family
 
 
+def check_level(p: ElementParams, where: str, below: int, what: str) -> ElementParams:
+    """A composite's member ``p`` must nest below level ``below`` (:attr:`Element.level`), else a clear
+    error naming the field (the compiled tree, ``buffers.tree``, has a fixed depth)."""
+    if family_of(p).level >= below:
+        raise ValueError(f"{where}: {what}, got a {p.model!r}")
+    return p
+
+
 #: key of the validation context that carries the parser of element tables and catalog names
 PARSER = "element_params"
 
@@ -122,6 +130,9 @@ class Element(ABC):
     n_guards: int
     n_state: int = 1  # columns of z; column 0 is the mode
     linear: ClassVar[bool] = False  # True if stiffness_N_per_m() gives a linear spring
+    #: nesting level of a composite (buffers.tree): 0 a plain model, 1 a part (anticlimber, side-buffer
+    #: pair), 2 a node (parallel paths), 3 an instance (series); a member's level must be below its own
+    level: ClassVar[int] = 0
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)

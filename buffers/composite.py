@@ -14,7 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .base import NEVER, ElementParams, family_of
+from .base import ElementParams, family_of
 
 BIG = 1e6  # a stroke 'never reached' (m): finite, so no inf * 0 arithmetic
 
@@ -29,15 +29,11 @@ class _Part:
 
 
 class Member:
-    """One member of every instance of a composite (``None``: that instance has none).
+    """One member of every instance of a composite (``None``: that instance has none)."""
 
-    ``clamp``: forces at or above 0 (a load path that only pushes); without it the raw forces, on which
-    the split solve of :mod:`buffers.series` relies."""
-
-    def __init__(self, params: Sequence[ElementParams | None], offset: int = 0, clamp: bool = False):
+    def __init__(self, params: Sequence[ElementParams | None], offset: int = 0):
         self.n = len(params)
         self.offset = offset
-        self.clamp = clamp
         by: dict[str, list[int]] = {}
         for i, p in enumerate(params):
             if p is not None:
@@ -86,16 +82,18 @@ class Member:
             out[part.idx] = part.elem.rest_stroke(self._z(z, part))
         return out
 
+    def block(self, i: int, tabs) -> list[float]:
+        """Instance ``i``'s member as a block of the composite's tree (``buffers.tree``): its element's own
+        block, or an empty slot."""
+        if not self.present[i]:
+            return [0.0]  # buffers.tree.EMPTY
+        part = self.parts[self.part_of[i]]
+        return part.elem.block(int(self.local[i]), tabs)
+
     def mode(self, z):
         return np.where(self.present, z[:, self.offset], 0.0)
 
-    # --- mechanics ------------------------------------------------------------------------------
-    def force(self, u, w, z):
-        out = np.zeros(self.n)
-        for part in self.parts:
-            out[part.idx] = part.elem.force(*self._args(part, (u, w)), self._z(z, part))
-        return np.maximum(out, 0.0) if self.clamp else out
-
+    # --- mechanics (force, guards and bounds: the composite's tree, buffers.tree) ------------------
     def stored(self, u, z):
         out = np.zeros(self.n)
         for part in self.parts:
@@ -106,20 +104,6 @@ class Member:
         out = np.zeros(self.n, dtype=bool)
         for part in self.parts:
             out[part.idx] = part.elem.rigid(self._z(z, part))
-        return out
-
-    def bounds(self, u, z):
-        lo, hi = np.zeros(self.n), np.full(self.n, np.inf)
-        for part in self.parts:
-            a, b = part.elem.bounds(*self._args(part, (u,)), self._z(z, part))
-            lo[part.idx], hi[part.idx] = a, b
-        return lo, hi
-
-    def guards(self, u, w, f, z):
-        out = np.full((self.n, self.n_guards), NEVER)
-        for part in self.parts:
-            g = part.elem.guards(*self._args(part, (u, w, f)), self._z(z, part))
-            out[part.idx, : g.shape[1]] = g
         return out
 
     def reset(self, i, k, u, w, f, z) -> str:

@@ -19,14 +19,17 @@ LOADING, UNLOADING, LOCKED, SOLID = 0, 1, 2, 3
 W_EPS_MPS = 1e-9
 
 
+FRICTION_THEORETICAL = 3  # its kind code in a parameter block (consists.kernel, buffers.tree)
+
+
 @njit(cache=True, inline="always")
-def friction_theoretical(i, u, w, z, pf, g, go, active):
-    """Force of instance ``i`` (parameters :meth:`FrictionTheoretical.block`: ``kL, kU, travel, k_solid,
-    force at the travel``) and, if ``active``, its 2 guards into ``g[go:go+2]``: 0 the reversal (or,
-    solid, back below the travel while unloading), 1 bottoming. A locked gear's guards need its
-    constraint force: :func:`locked_guards`."""
-    kL, kU, T, ks, f_bottom = pf[i, 0], pf[i, 1], pf[i, 2], pf[i, 3], pf[i, 4]
-    m = z[i, 0]
+def friction_theoretical(pf, i, o, z, zo, u, w, g, go, active):
+    """Force of instance ``i`` (its block ``pf[i, o:o+6]``, :meth:`FrictionTheoretical.block`: kind, ``kL,
+    kU, travel, k_solid, force at the travel``; its mode ``z[i, zo]``) and, if ``active``, its 2 guards
+    into ``g[go:go+2]``: 0 the reversal (or, solid, back below the travel while unloading), 1 bottoming.
+    A locked gear's guards need its constraint force: :func:`locked_guards`."""
+    kL, kU, T, ks, f_bottom = pf[i, o + 1], pf[i, o + 2], pf[i, o + 3], pf[i, o + 4], pf[i, o + 5]
+    m = z[i, zo]
     g0 = g1 = NEVER
     if m == SOLID:
         f = f_bottom + ks * max(u - T, 0.0)
@@ -48,16 +51,16 @@ def friction_theoretical(i, u, w, z, pf, g, go, active):
 
 
 @njit(cache=True, inline="always")
-def bounds(i, u, pf):
+def bounds(pf, i, o, u):
     """Admissible force interval of a locked gear: between the unloading and the loading line."""
-    return pf[i, 1] * u, pf[i, 0] * min(u, pf[i, 2])
+    return pf[i, o + 2] * u, pf[i, o + 1] * min(u, pf[i, o + 3])
 
 
 @njit(cache=True, inline="always")
-def locked_guards(i, u, f, pf, g, go):
+def locked_guards(pf, i, o, u, f, g, go):
     """The guards of a locked gear carrying the constraint force ``f``: 0 it reaches the loading line
     (unlocks loading), 1 the unloading line."""
-    lo, hi = bounds(i, u, pf)
+    lo, hi = bounds(pf, i, o, u)
     g[go], g[go + 1] = f - hi, lo - f
 
 
@@ -66,10 +69,20 @@ def _instances(u, w, f, z, pf, tx, ty):
     F = np.empty(u.size)
     G = np.empty((u.size, 2))
     for i in range(u.size):
-        F[i] = friction_theoretical(i, u[i], w[i], z, pf, G[i], 0, True)
+        F[i] = friction_theoretical(pf, i, 0, z, 0, u[i], w[i], G[i], 0, True)
         if z[i, 0] == LOCKED:
-            locked_guards(i, u[i], f[i], pf, G[i], 0)
+            locked_guards(pf, i, 0, u[i], f[i], G[i], 0)
     return F, G
+
+
+@njit(cache=True)
+def _limits(u, z, pf, tx, ty):
+    n = z.shape[0]
+    RG, LO, HI = np.empty(n, dtype=np.bool_), np.empty(n), np.empty(n)
+    for i in range(n):
+        RG[i] = z[i, 0] == LOCKED
+        LO[i], HI[i] = bounds(pf, i, 0, u[i])
+    return np.zeros(n), RG, LO, HI
 
 
 class FrictionTheoreticalParams(ElementParams):
@@ -122,15 +135,10 @@ class FrictionTheoretical(KernelFamily, Element):
         return np.full(self.n, np.inf)  # locks rigidly
 
     def block(self, i: int, tabs=None) -> list[float]:
-        return [self.kL[i], self.kU[i], self.travel[i], self.ks[i], self.f_bottom[i]]
+        return [float(FRICTION_THEORETICAL), self.kL[i], self.kU[i], self.travel[i], self.ks[i], self.f_bottom[i]]
 
     _instances = staticmethod(_instances)
-
-    def rigid(self, z):
-        return z[:, 0] == LOCKED
-
-    def bounds(self, u, z):
-        return self.kU * u, self.kL * np.minimum(u, self.travel)
+    _limits = staticmethod(_limits)
 
     def reset(self, i, k, u, w, f, z):
         m = z[i, 0]

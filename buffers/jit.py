@@ -117,9 +117,14 @@ class KernelFamily:
       added to ``tabs``, a :class:`FlatTables`); the train kernel lowers it the same way;
     * ``_instances``: a ``staticmethod`` of a compiled loop ``(u, w, f, z, pf, tx, ty) -> (F, G)`` that
       calls the kernel for every instance (``f``: the force the guards see, the constraint force of a
-      rigid instance)."""
+      rigid instance);
+    * ``_limits`` (a family with a permanent set or a rigid mode only): a compiled loop ``(u, z, pf) ->
+      (rest stroke, rigid mask, lower bound, upper bound)`` over the instances, from the same inline
+      functions the train kernel's tree calls (:mod:`buffers.tree`); ``rest_stroke``, ``rigid`` and
+      ``bounds`` read it. Without it the protocol's defaults stand (no set, never rigid)."""
 
     _arrays: tuple | None = None
+    _limits = None
 
     def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(pf, tx, ty)``: one row of parameters per instance and the curve tables they point into."""
@@ -133,16 +138,34 @@ class KernelFamily:
         return self._arrays
 
     def _run(self, u, w, f, z):
-        n = self.n
-
-        def vec(a):  # (a writable C array always: a read-only one would compile the loop once more)
-            if (isinstance(a, np.ndarray) and a.shape == (n,) and a.dtype == np.float64 and a.flags.c_contiguous
-                    and a.flags.writeable):
-                return a
-            return np.array(np.broadcast_to(np.asarray(a, dtype=float), (n,)))
-
         zc = z if z.dtype == np.float64 and z.flags.c_contiguous else np.ascontiguousarray(z, dtype=float)
-        return self._instances(vec(u), vec(w), vec(0.0 if f is None else f), zc, *self.kernel_arrays())
+        return self._instances(self._vec(u), self._vec(w), self._vec(0.0 if f is None else f), zc,
+                               *self.kernel_arrays())
+
+    def _vec(self, a):  # (a writable C array always: a read-only one would compile the loop once more)
+        n = self.n
+        if (isinstance(a, np.ndarray) and a.shape == (n,) and a.dtype == np.float64 and a.flags.c_contiguous
+                and a.flags.writeable):
+            return a
+        return np.array(np.broadcast_to(np.asarray(a, dtype=float), (n,)))
+
+    def _limits_of(self, u, z):
+        if getattr(self, "_limits", None) is None:
+            return None
+        zc = z if z.dtype == np.float64 and z.flags.c_contiguous else np.ascontiguousarray(z, dtype=float)
+        return self._limits(self._vec(u), zc, *self.kernel_arrays())
+
+    def rest_stroke(self, z):
+        lim = self._limits_of(0.0, z)
+        return np.zeros(self.n) if lim is None else lim[0]
+
+    def rigid(self, z):
+        lim = self._limits_of(0.0, z)
+        return np.zeros(self.n, dtype=bool) if lim is None else lim[1]
+
+    def bounds(self, u, z):
+        lim = self._limits_of(u, z)
+        return (np.zeros(self.n), np.full(self.n, np.inf)) if lim is None else (lim[2], lim[3])
 
     def force(self, u, w, z):
         return self._run(u, w, None, z)[0]

@@ -12,8 +12,9 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field, SerializeAsAny, ValidationInfo, field_validator
 
-from .base import Count, Element, ElementParams, family_of, parse_member
+from .base import Count, Element, ElementParams, check_level, family_of, parse_member
 from .composite import Member
+from .tree import SIDE_BUFFERS, TreeFamily
 
 
 class SideBuffersParams(ElementParams):
@@ -24,12 +25,16 @@ class SideBuffersParams(ElementParams):
     @field_validator("buffer", mode="before")
     @classmethod
     def _buffer(cls, v, info: ValidationInfo):
-        return parse_member(v, "buffer", info)
+        return check_level(parse_member(v, "buffer", info), "buffer", 1,
+                           "one buffer is a plain element (spring, rubber, hydraulic, ...), not a composite")
 
 
-class SideBuffers(Element):
+class SideBuffers(TreeFamily, Element):
+    """The pair's force, guards and rest stroke: ``buffers.tree`` (``n_parallel`` times one buffer)."""
+
     model = "side_buffers"
     Params = SideBuffersParams
+    level = 1
 
     @classmethod
     def examples(cls):
@@ -62,21 +67,9 @@ class SideBuffers(Element):
     def engage(self, i, z):
         self.one.engage(i, z)
 
-    def rest_stroke(self, z):
-        return self.one.rest_stroke(z)
-
-    def force(self, u, w, z):
-        return self.n_parallel * self.one.force(u, w, z)
-
-    def rigid(self, z):
-        return self.one.rigid(z)
-
-    def bounds(self, u, z):
-        lo, hi = self.one.bounds(u, z)
-        return self.n_parallel * lo, self.n_parallel * hi
-
-    def guards(self, u, w, f, z):
-        return self.one.guards(u, w, f / self.n_parallel, z)
+    def block(self, i: int, tabs) -> list[float]:
+        """Instance ``i`` as a part of a tree (``buffers.tree``): ``n_parallel``, then one buffer's block."""
+        return [float(SIDE_BUFFERS), self.n_parallel[i], *self.one.block(i, tabs)]
 
     def reset(self, i, k, u, w, f, z):
         return self.one.reset(i, k, u, w, f / self.n_parallel[i], z)

@@ -14,10 +14,11 @@ from typing import Any
 import numpy as np
 from pydantic import Field, ValidationInfo, field_validator
 
-from drawbar.buffers.base import NEVER, Element, ElementParams, Num, family_of, parse_member, typical
+from drawbar.buffers.base import Element, ElementParams, Num, check_level, family_of, parse_member, typical
 from drawbar.buffers.composite import Member
-
-OPEN, CONTACT = 0, 1
+from drawbar.buffers.tree import AC_CONTACT as CONTACT
+from drawbar.buffers.tree import AC_OPEN as OPEN
+from drawbar.buffers.tree import ANTICLIMBER, TreeFamily
 
 
 class AnticlimberParams(ElementParams):
@@ -35,12 +36,18 @@ class AnticlimberParams(ElementParams):
     @field_validator("structure", mode="before")
     @classmethod
     def _structure(cls, v, info: ValidationInfo):
-        return parse_member(v, "structure", info)
+        return check_level(parse_member(v, "structure", info), "structure", 1,
+                           "the structure behind an anticlimber is a plain element (a crumple zone, ...), "
+                           "not a composite")
 
 
-class Anticlimber(Element):
+class Anticlimber(TreeFamily, Element):
+    """Force, guards (the gap's contact and separation, then the structure's) and rest stroke:
+    ``buffers.tree``."""
+
     model = "anticlimber"
     Params = AnticlimberParams
+    level = 1
     mode_names = {OPEN: "open", CONTACT: "contact"}
 
     @classmethod
@@ -56,7 +63,7 @@ class Anticlimber(Element):
     def __init__(self, params):
         super().__init__(params)
         self.gap = self.col("gap_m")
-        self.sub = Member([p.structure for p in self.params], clamp=True)
+        self.sub = Member([p.structure for p in self.params])
         self.n_guards = 1 + self.sub.n_guards
         self.n_state = 1 + self.sub.width
         self.c0 = 1
@@ -72,30 +79,9 @@ class Anticlimber(Element):
     def engage(self, i, z):
         z[i, 0] = OPEN  # the structure engages when the gap closes (its own guard)
 
-    def rest_stroke(self, z):
-        return self.gap + self.sub.rest_stroke(self._Z(z))
-
-    def force(self, u, w, z):
-        con = z[:, 0] == CONTACT
-        if not con.any():
-            return np.zeros(self.n)
-        f = self.sub.force(u - self.gap, w, self._Z(z))
-        return np.where(con, f, 0.0)
-
-    def rigid(self, z):
-        return (z[:, 0] == CONTACT) & self.sub.rigid(self._Z(z))
-
-    def bounds(self, u, z):
-        return self.sub.bounds(u - self.gap, self._Z(z))
-
-    def guards(self, u, w, f, z):
-        Z = self._Z(z)
-        us = u - self.gap
-        rest = self.sub.rest_stroke(Z)
-        con = z[:, 0] == CONTACT
-        g0 = np.where(con, rest - us, us - rest)
-        gs = np.where(con[:, None], self.sub.guards(us, w, f, Z), NEVER)
-        return np.concatenate([g0[:, None], gs], axis=1)
+    def block(self, i: int, tabs) -> list[float]:
+        """Instance ``i`` as a part of a tree (``buffers.tree``): gap, the structure's guard count, its block."""
+        return [float(ANTICLIMBER), self.gap[i], float(self.sub.n_guards), *self.sub.block(i, tabs)]
 
     def reset(self, i, k, u, w, f, z):
         if k == 0:

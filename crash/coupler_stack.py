@@ -71,6 +71,21 @@ def stack_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty):
     g[go], g[go + 1], g[go + 2], g[go + 3] = g0, g1, g2, g3
 
 
+@njit(cache=True, inline="always")
+def stack_rest(z, i, zo):
+    """Stroke at which the force is back to zero: the plastic set; once sheared, never."""
+    return BIG if z[i, zo] == SHEARED else z[i, zo + 1]
+
+
+@njit(cache=True)
+def _limits(u, z, pf, tx, ty):
+    n = z.shape[0]
+    R = np.empty(n)
+    for i in range(n):
+        R[i] = stack_rest(z, i, 0)
+    return R, np.zeros(n, dtype=np.bool_), np.zeros(n), np.full(n, np.inf)
+
+
 @njit(cache=True)
 def _instances(u, w, f, z, pf, tx, ty):
     F = np.empty(u.size)
@@ -178,9 +193,6 @@ class CouplerStack(KernelFamily, Element):
             z[i, 0] = ELASTIC
         z[i, 4] = 1.0 if z[i, 0] != SHEARED else 0.0  # log 'gear_compress' at the contact instant
 
-    def rest_stroke(self, z):
-        return np.where(z[:, 0] == SHEARED, BIG, z[:, 1])
-
     def block(self, i: int, tabs=None) -> list[float]:
         """Kernel parameters of instance ``i``: kind, ``c_g, c_gs, F_gb, c_t, c_ts, F_p, s_max, F_s``,
         has a gear, ``x(F_p)``, then the inverse law's knots ``fa, fb, xa, xb, s0, s1, s2`` for the tube
@@ -191,6 +203,7 @@ class CouplerStack(KernelFamily, Element):
                 self.smax[i], self.fs[i], float(self.has_gear[i]), x_fp[i], *knots]
 
     _instances = staticmethod(_instances)
+    _limits = staticmethod(_limits)
 
     def reset(self, i, k, u, w, f, z):
         m = z[i, 0]

@@ -55,6 +55,21 @@ def zone_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty):
         g[go + 1] = NEVER
 
 
+@njit(cache=True, inline="always")
+def zone_rest(z, i, zo):
+    """Stroke at which the force is back to zero on the unloading line (the permanent set)."""
+    return z[i, zo + 3]
+
+
+@njit(cache=True)
+def _limits(u, z, pf, tx, ty):
+    n = z.shape[0]
+    R = np.empty(n)
+    for i in range(n):
+        R[i] = zone_rest(z, i, 0)
+    return R, np.zeros(n, dtype=np.bool_), np.zeros(n), np.full(n, np.inf)
+
+
 @njit(cache=True)
 def _instances(u, w, f, z, pf, tx, ty):
     F = np.empty(u.size)
@@ -170,9 +185,6 @@ class CrumpleZone(KernelFamily, Element):
     def engage(self, i, z):
         pass  # fresh contact: the crush history stays
 
-    def rest_stroke(self, z):
-        return z[:, 3]
-
     def _k(self, smax):
         return np.where(smax > self.s_end, self.kus, self.ku)
 
@@ -183,6 +195,7 @@ class CrumpleZone(KernelFamily, Element):
         return [float(CRUMPLE_ZONE), float(start), float(n), self.s1[i], self.s_end[i], self.ku[i], self.kus[i]]
 
     _instances = staticmethod(_instances)
+    _limits = staticmethod(_limits)
 
     def reset(self, i, k, u, w, f, z):
         m = z[i, 0]

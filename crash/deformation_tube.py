@@ -12,8 +12,84 @@ import numpy as np
 from pydantic import Field
 
 from drawbar.buffers.base import NEVER, Element, ElementParams, Num, NumOrInf, typical
+from drawbar.buffers.jit import KernelFamily, njit
 
 ELASTIC, PLASTIC, RIGID, FREE, SOLID = 0, 1, 2, 3, 4
+DEFORMATION_TUBE = 22  # its kind code in a parameter block (consists.kernel, buffers.tree)
+_HYST = 1e-10  # relative hysteresis of re-entering the crush from elastic (below)
+
+
+@njit(cache=True, inline="always")
+def tube_force(pf, i, o, z, zo, u):
+    """Force of instance ``i`` (block ``pf[i, o:o+6]``, :meth:`DeformationTube.block`: kind, ``Fp, ke,
+    s_max, k_solid, ue = Fp/ke``; state ``z[i, zo:zo+2]``: mode, plastic set): elastic from the set,
+    ``Fp`` while crushing, solid beyond the crush stroke; 0 rigid (a constraint force) or free."""
+    m = z[i, zo]
+    if m == ELASTIC:
+        return pf[i, o + 2] * (u - z[i, zo + 1])
+    if m == PLASTIC:
+        return pf[i, o + 1]
+    if m == SOLID:
+        return pf[i, o + 1] + pf[i, o + 4] * max(u - (pf[i, o + 3] + pf[i, o + 5]), 0.0)
+    return 0.0
+
+
+@njit(cache=True, inline="always")
+def tube_guards(pf, i, o, z, zo, u, w, f, g, go):
+    """Its 2 guards into ``g[go:go+2]`` (``f``: the force it carries, the constraint force when rigid):
+    0 crush starts (elastic, rigid, free) / stops (crushing) / solid released, 1 crush stroke used up
+    (crushing) or the rigid element pulled (``-f``)."""
+    fp, ke, smax, ue = pf[i, o + 1], pf[i, o + 2], pf[i, o + 3], pf[i, o + 5]
+    m = z[i, zo]
+    up = z[i, zo + 1]
+    g1 = NEVER
+    if m == ELASTIC:
+        # at a reversal the set is chosen so that the force is exactly Fp: round-off must not restart the crush
+        g0 = ke * (u - up) - fp * (1 + _HYST)
+    elif m == PLASTIC:
+        g0 = -w
+        g1 = u - (smax + ue)
+    elif m == RIGID:
+        g0 = f - fp
+        g1 = -f
+    elif m == FREE:
+        g0 = u - up
+    else:
+        g0 = (smax + ue) - u
+    g[go], g[go + 1] = g0, g1
+
+
+@njit(cache=True, inline="always")
+def tube_rest(z, i, zo):
+    """Stroke at which the force is back to zero: the plastic set."""
+    return z[i, zo + 1]
+
+
+@njit(cache=True, inline="always")
+def tube_bounds(pf, i, o):
+    """Admissible force of a rigid (rigid-plastic, not crushing) tube: 0 to ``Fp``."""
+    return 0.0, pf[i, o + 1]
+
+
+@njit(cache=True)
+def _instances(u, w, f, z, pf, tx, ty):
+    F = np.empty(u.size)
+    G = np.empty((u.size, 2))
+    for i in range(u.size):
+        F[i] = tube_force(pf, i, 0, z, 0, u[i])
+        tube_guards(pf, i, 0, z, 0, u[i], w[i], f[i], G[i], 0)
+    return F, G
+
+
+@njit(cache=True)
+def _limits(u, z, pf, tx, ty):
+    n = z.shape[0]
+    R, RG, LO, HI = np.empty(n), np.empty(n, dtype=np.bool_), np.empty(n), np.empty(n)
+    for i in range(n):
+        R[i] = tube_rest(z, i, 0)
+        RG[i] = z[i, 0] == RIGID
+        LO[i], HI[i] = tube_bounds(pf, i, 0)
+    return R, RG, LO, HI
 
 
 class DeformationTubeParams(ElementParams):
@@ -24,7 +100,7 @@ class DeformationTubeParams(ElementParams):
     k_solid_N_per_m: Num = Field(300e6, ge=1, le=1e11, json_schema_extra=typical(1e4, 5e9), description="stiffness once the stroke is used up")
 
 
-class DeformationTube(Element):
+class DeformationTube(KernelFamily, Element):
     model = "deformation_tube"
     Params = DeformationTubeParams
     mode_names = {ELASTIC: "elastic", PLASTIC: "crushing", RIGID: "rigid", FREE: "free", SOLID: "exhausted"}
@@ -58,34 +134,12 @@ class DeformationTube(Element):
     def engage(self, i, z):
         z[i, 0] = PLASTIC if self.rigid_plastic[i] else ELASTIC  # the plastic set z[i, 1] stays
 
-    def rest_stroke(self, z):
-        return z[:, 1]
+    def block(self, i: int, tabs=None) -> list[float]:
+        """Kernel parameters of instance ``i``: kind, ``Fp, ke, s_max, k_solid``, elastic deflection at ``Fp``."""
+        return [float(DEFORMATION_TUBE), self.fp[i], self.ke[i], self.smax[i], self.ks[i], self.ue[i]]
 
-    def force(self, u, w, z):
-        m, up = z[:, 0], z[:, 1]
-        delta = np.maximum(u - (self.smax + self.ue), 0.0)
-        return np.select(
-            [m == ELASTIC, m == PLASTIC, m == SOLID],
-            [self.ke * (u - up), self.fp, self.fp + self.ks * delta],
-            0.0,
-        )
-
-    def rigid(self, z):
-        return z[:, 0] == RIGID
-
-    def bounds(self, u, z):
-        return np.zeros(self.n), self.fp.copy()
-
-    def guards(self, u, w, f, z):
-        m, up = z[:, 0], z[:, 1]
-        g0 = np.select(
-            [m == ELASTIC, m == PLASTIC, m == RIGID, m == FREE, m == SOLID],
-            # a relative 1e-10 of hysteresis on re-entering the crush from elastic: at a reversal the
-            # set is chosen so that the force is exactly Fp, and round-off must not restart the crush
-            [self.ke * (u - up) - self.fp * (1 + 1e-10), -w, f - self.fp, u - up, (self.smax + self.ue) - u],
-        )
-        g1 = np.select([m == PLASTIC, m == RIGID], [u - (self.smax + self.ue), -f], NEVER)
-        return np.stack([g0, g1], axis=1)
+    _instances = staticmethod(_instances)
+    _limits = staticmethod(_limits)
 
     def reset(self, i, k, u, w, f, z):
         m = z[i, 0]

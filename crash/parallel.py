@@ -5,7 +5,8 @@ All paths see the same stroke and their forces add. Each path keeps its own gap 
 ``anticlimber`` is open until its gap closes; a sheared ``coupler_stack`` carries nothing). A rigid
 path makes the whole end rigid, its admissible force interval shifted by the forces of the others.
 When the coupler is sheared off and no other path carries force, ``free_motion`` is logged: the
-bodies move freely over the remaining gap (stage 4).
+bodies move freely over the remaining gap (stage 4). Force, guards, rest stroke and bounds are the
+compiled tree's (``buffers.tree``: ``node_force``, ``path_share``, ``node_bounds``).
 """
 from __future__ import annotations
 
@@ -14,8 +15,9 @@ from typing import Any
 import numpy as np
 from pydantic import Field, ValidationInfo, field_validator
 
-from drawbar.buffers.base import NEVER, Element, ElementParams, family_of, parse_member
-from drawbar.buffers.composite import BIG, Member
+from drawbar.buffers.base import Element, ElementParams, check_level, family_of, parse_member
+from drawbar.buffers.composite import Member
+from drawbar.buffers.tree import PARALLEL, TreeFamily, path_shares
 
 
 class ParallelParams(ElementParams):
@@ -27,12 +29,15 @@ class ParallelParams(ElementParams):
     def _parts(cls, v, info: ValidationInfo):
         if not isinstance(v, (list, tuple)):
             raise ValueError(f"parts must be a list of element tables, got {v!r}")
-        return tuple(parse_member(p, f"parts[{k}]", info) for k, p in enumerate(v))
+        return tuple(check_level(parse_member(p, f"parts[{k}]", info), f"parts[{k}]", 2,
+                                 "a load path is an element, an anticlimber or a side-buffer pair, not a parallel "
+                                 "or a series") for k, p in enumerate(v))
 
 
-class Parallel(Element):
+class Parallel(TreeFamily, Element):
     model = "parallel"
     Params = ParallelParams
+    level = 2
     mode_names = {0: "paths"}
 
     @classmethod
@@ -59,8 +64,7 @@ class Parallel(Element):
     def __init__(self, params):
         super().__init__(params)
         P = max(len(p.parts) for p in self.params)
-        self.slots = [Member([p.parts[k] if k < len(p.parts) else None for p in self.params], clamp=True)
-                      for k in range(P)]
+        self.slots = [Member([p.parts[k] if k < len(p.parts) else None for p in self.params]) for k in range(P)]
         self.cols = []
         c = 2  # z[:, 0] mode code (for logs), z[:, 1] pending free-motion flag
         for s in self.slots:
@@ -95,62 +99,15 @@ class Parallel(Element):
             s.engage(i, self._Z(z, k))
         z[:, 0] = self._code(z)
 
-    def rest_stroke(self, z):
-        r = np.full(self.n, BIG)
-        for k, s in enumerate(self.slots):
-            r = np.minimum(r, s.rest_stroke(self._Z(z, k)))
-        return r
-
-    def _each(self, u, w, z):
-        return [s.force(u, w, self._Z(z, k)) for k, s in enumerate(self.slots)]
-
-    def force(self, u, w, z):
-        f = self.slots[0].force(u, w, self._Z(z, 0))
-        for k in range(1, len(self.slots)):
-            f = f + self.slots[k].force(u, w, self._Z(z, k))
-        return f
-
-    def rigid(self, z):
-        r = np.zeros(self.n, dtype=bool)
-        for k, s in enumerate(self.slots):
-            r |= s.rigid(self._Z(z, k))
-        return r
-
-    def _split(self, u, z, f):
-        """Force carried by each path given the total ``f`` (rigid paths share the remainder)."""
-        w0 = np.zeros(self.n)
-        fs = self._each(u, w0, z)
-        rg = [s.rigid(self._Z(z, k)) for k, s in enumerate(self.slots)]
-        comp = np.sum([np.where(r, 0.0, fk) for r, fk in zip(rg, fs)], axis=0)
-        rem = f - comp
-        out = []
-        for k, s in enumerate(self.slots):
-            lo, hi = s.bounds(u, self._Z(z, k))
-            take = np.where(rg[k], np.minimum(rem, hi), fs[k])
-            rem = np.where(rg[k], rem - take, rem)
-            out.append(take)
-        return out
-
-    def bounds(self, u, z):
-        w0 = np.zeros(self.n)
-        lo, hi = np.zeros(self.n), np.zeros(self.n)
-        for k, s in enumerate(self.slots):
-            Z = self._Z(z, k)
-            r = s.rigid(Z)
-            f = s.force(u, w0, Z)
-            blo, bhi = s.bounds(u, Z)
-            lo += np.where(r, blo, f)
-            hi += np.where(r, bhi, f)
-        return lo, hi
-
-    def guards(self, u, w, f, z):
-        g = np.full((self.n, self.n_guards), NEVER)
-        g[:, 0] = np.where(z[:, 1] > 0, 1.0, NEVER)
-        fk = self._split(u, z, f)
-        for k, s in enumerate(self.slots):
-            if s.n_guards:
-                g[:, self.gcols[k]] = s.guards(u, w, fk[k], self._Z(z, k))
-        return g
+    def block(self, i: int, tabs) -> list[float]:
+        """Instance ``i`` as a node of a tree (``buffers.tree``): the number of paths, per path ``(block
+        offset, z offset, guard offset)``, then the paths' blocks."""
+        head, blocks = [float(PARALLEL), float(len(self.slots))], []
+        at = 2 + 3 * len(self.slots)
+        for k, slot in enumerate(self.slots):
+            head += [float(at + len(blocks)), float(self.cols[k].start), float(self.gcols[k].start)]
+            blocks += slot.block(i, tabs)
+        return head + blocks
 
     def reset(self, i, k, u, w, f, z):
         if k == 0:
@@ -160,7 +117,8 @@ class Parallel(Element):
         for p, s in enumerate(self.slots):
             sl = self.gcols[p]
             if sl.start <= k < sl.stop:
-                fk = self._split(uu, z, np.full(self.n, f))[p][i]
+                zc = np.ascontiguousarray(z, dtype=float)
+                fk = path_shares(uu, np.full(self.n, f), zc, *self.kernel_arrays(), p)[i]
                 kind = s.reset(i, k - sl.start, u, w, float(fk), self._Z(z, p))
                 if kind == "shear_off":
                     rest = float(self.force(uu, np.zeros(self.n), z)[i])

@@ -11,8 +11,48 @@ from pydantic import Field
 
 from drawbar.buffers.base import NEVER, Element, ElementParams, Num, typical
 from drawbar.buffers.composite import BIG
+from drawbar.buffers.jit import KernelFamily, njit
 
 HOLDING, SHEARED = 0, 1
+SHEAR_OFF = 23  # its kind code in a parameter block (consists.kernel, buffers.tree)
+
+
+@njit(cache=True, inline="always")
+def shear_force(pf, i, o, z, zo, u):
+    """Force of instance ``i`` (block ``pf[i, o:o+3]``: kind, ``F_s``, ``k``; mode ``z[i, zo]``): ``k u``
+    until it shears, then nothing."""
+    return 0.0 if z[i, zo] == SHEARED else pf[i, o + 2] * u
+
+
+@njit(cache=True, inline="always")
+def shear_guards(pf, i, o, z, zo, f, g, go):
+    """Its guard into ``g[go]``: the force it carries reaches ``F_s`` (never again once sheared)."""
+    g[go] = NEVER if z[i, zo] == SHEARED else f - pf[i, o + 1]
+
+
+@njit(cache=True, inline="always")
+def shear_rest(z, i, zo):
+    """Back at zero force at no stroke; once sheared, never (it carries nothing)."""
+    return BIG if z[i, zo] == SHEARED else 0.0
+
+
+@njit(cache=True)
+def _instances(u, w, f, z, pf, tx, ty):
+    F = np.empty(u.size)
+    G = np.empty((u.size, 1))
+    for i in range(u.size):
+        F[i] = shear_force(pf, i, 0, z, 0, u[i])
+        shear_guards(pf, i, 0, z, 0, f[i], G[i], 0)
+    return F, G
+
+
+@njit(cache=True)
+def _limits(u, z, pf, tx, ty):
+    n = z.shape[0]
+    R = np.empty(n)
+    for i in range(n):
+        R[i] = shear_rest(z, i, 0)
+    return R, np.zeros(n, dtype=np.bool_), np.zeros(n), np.full(n, np.inf)
 
 
 class ShearOffParams(ElementParams):
@@ -21,7 +61,7 @@ class ShearOffParams(ElementParams):
     stiffness_N_per_m: Num = Field(500e6, ge=1, le=1e11, json_schema_extra=typical(1e4, 5e9), description="elastic stiffness until release")
 
 
-class ShearOff(Element):
+class ShearOff(KernelFamily, Element):
     model = "shear_off"
     Params = ShearOffParams
     mode_names = {HOLDING: "holding", SHEARED: "sheared"}
@@ -44,14 +84,12 @@ class ShearOff(Element):
     def engage(self, i, z):
         pass  # a sheared device stays sheared
 
-    def rest_stroke(self, z):
-        return np.where(z[:, 0] == SHEARED, BIG, 0.0)
+    def block(self, i: int, tabs=None) -> list[float]:
+        """Kernel parameters of instance ``i``: kind, shear force, stiffness."""
+        return [float(SHEAR_OFF), self.fs[i], self.k[i]]
 
-    def force(self, u, w, z):
-        return np.where(z[:, 0] == SHEARED, 0.0, self.k * u)
-
-    def guards(self, u, w, f, z):
-        return np.where(z[:, 0] == SHEARED, NEVER, f - self.fs)[:, None]
+    _instances = staticmethod(_instances)
+    _limits = staticmethod(_limits)
 
     def reset(self, i, k, u, w, f, z):
         z[i, 1] = 0.5 * self.k[i] * u**2

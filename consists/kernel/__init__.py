@@ -86,6 +86,7 @@ def warm_up() -> float:
     import time
 
     from drawbar.buffers.jit import KernelFamily
+    from drawbar.buffers.tree import path_shares
     from drawbar.consists.builder import build
     from drawbar.consists.integrator import Integrator, SolverOptions
     from drawbar.consists.registry import models
@@ -113,12 +114,18 @@ def warm_up() -> float:
     k.forces_at(y, K, 1e-3, np.full(1, 0.5), np.zeros(1, dtype=np.int64))
     system.kernel = None  # the reference path: the external forces' own loops
     system.guards(system.evaluate(0.0, y)[1])
-    for cls in models().values():  # each model's own compiled loop over its instances, and its reset
+    for cls in models().values():  # each model's own compiled loops over its instances, and its reset
         if issubclass(cls, KernelFamily):
             e = cls(cls.examples())
             z = e.initial_state()
             u = np.full(e.n, 1e-3)
             e.guards(u, u, e.force(u, u, z), z)
+            e.bounds(u, z)  # (with the rest strokes and the rigid mask, where the model has them)
+            e.stored(u, z)  # (a series: its split)
+    par = models()["parallel"]
+    e = par(par.examples())
+    u = np.full(e.n, 1e-3)
+    path_shares(u, u, e.initial_state(), *e.kernel_arrays(), 0)
     fr = models()["friction_real"]
     e = fr(fr.examples())
     e.reset(0, 0, 1e-3, 0.0, 0.0, e.initial_state())

@@ -8,13 +8,12 @@ from __future__ import annotations
 from drawbar.buffers.base import NEVER
 from drawbar.buffers.curves import interp, table
 from drawbar.buffers.friction_real import FRICTION_REAL, friction_real
+from drawbar.buffers.friction_theoretical import FRICTION_THEORETICAL, friction_theoretical
 from drawbar.buffers.friction_theoretical import LOCKED as FT_LOCKED
 from drawbar.buffers.friction_theoretical import bounds as friction_theoretical_bounds
-from drawbar.buffers.friction_theoretical import friction_theoretical
 from drawbar.buffers.spring import SPRING, spring
 
-FRICTION_THEORETICAL = 3
-TREE = 20  # a crash element: a tree of parts, consists.kernel.composites
+TREE = 20  # any other family: a tree of parts (buffers.tree), a lone leaf being the smallest
 
 __all__ = ["NEVER", "FRICTION_REAL", "FRICTION_THEORETICAL", "FT_LOCKED", "SPRING", "TREE", "friction_real",
            "friction_theoretical", "friction_theoretical_bounds", "interp", "spring", "table"]

@@ -21,12 +21,7 @@ import numpy as np
 
 from drawbar.buffers.friction_real import FrictionReal
 from drawbar.buffers.friction_theoretical import FrictionTheoretical
-from drawbar.buffers.hydraulic import Hydraulic
-from drawbar.buffers.jit import FlatTables
-from drawbar.buffers.rubber import Rubber
-from drawbar.buffers.screw_coupling import ScrewCoupling
-from drawbar.buffers.series import Series
-from drawbar.buffers.side_buffers import SideBuffers
+from drawbar.buffers.jit import FlatTables, KernelFamily
 from drawbar.buffers.spring import Spring
 from drawbar.consists.forces.common import speed_curves
 from drawbar.consists.forces.curvature import CurveResistance
@@ -36,117 +31,32 @@ from drawbar.consists.forces.pneumatic import PneumaticBrakes
 from drawbar.consists.forces.resistance import RunningResistance
 from drawbar.consists.forces.traction import Traction
 
-from drawbar.crash.anticlimber import Anticlimber
-from drawbar.crash.coupler_stack import CouplerStack
-from drawbar.crash.crumple_zone import CrumpleZone
-from drawbar.crash.parallel import Parallel
-
-from .composites import ANTICLIMBER, EMPTY, PARALLEL, SERIES, SIDE_BUFFERS
 from .elements import FRICTION_REAL, FRICTION_THEORETICAL, SPRING, TREE
 
 _EXT_KINDS = (RunningResistance, PneumaticBrakes, GradeForce, CurveResistance, Traction, DynamicBrake)
 
 
-def _rows(e, tabs: FlatTables) -> np.ndarray:
+MAX_TREE_GUARDS = 64  # the guard buffer of consists.kernel.rhs.guard_values
+# the families the kernel evaluates directly (their own function in rhs); every other one as a tree
+_DIRECT = {FrictionReal: FRICTION_REAL, Spring: SPRING, FrictionTheoretical: FRICTION_THEORETICAL}
+
+
+def _lowered(e, tabs: FlatTables):
+    """``(kind, pf rows, 4 integers per instance)`` of a family, or None: its instances' own blocks
+    (``block``), evaluated directly or as trees of parts (:mod:`buffers.tree`)."""
+    if not isinstance(e, KernelFamily):
+        return None
+    kind = _DIRECT.get(type(e), TREE)
+    if kind == TREE and e.n_guards > MAX_TREE_GUARDS:
+        return None
     rows = [e.block(i, tabs) for i in range(e.n)]
     pf = np.zeros((e.n, max([len(r) for r in rows] + [1])))
     for i, r in enumerate(rows):
         pf[i, : len(r)] = r
-    return pf
-
-
-def _direct(kind):
-    """A family the kernel evaluates directly: its own parameter blocks (``block``)."""
-    return lambda e, tabs: (kind, _rows(e, tabs), np.zeros((e.n, 4), dtype=np.int64))
-
-
-# --- crash composites: one parameter block per part (layouts in consists.kernel.composites) ----------
-_LEAVES = (Spring, CouplerStack, CrumpleZone, ScrewCoupling, Rubber, Hydraulic, FrictionReal)  # parts of a tree
-
-
-def _leaf_block(e, l: int, tabs: FlatTables):
-    """The kernel block of instance ``l`` of a leaf family (its own ``block``), None for another family."""
-    return e.block(l, tabs) if type(e) in _LEAVES else None
-
-
-def _member_leaf(member, l: int, tabs: FlatTables):
-    """The block of instance ``l`` of a ``buffers.composite.Member`` (one element per instance)."""
-    part = member.parts[member.part_of[l]]
-    return _leaf_block(part.elem, int(member.local[l]), tabs)
-
-
-def _slot_block(slot, i: int, tabs: FlatTables, nested: bool):
-    if not slot.present[i]:
-        return [float(EMPTY)]
-    part = slot.parts[slot.part_of[i]]
-    return _part_block(part.elem, int(slot.local[i]), tabs, nested)
-
-
-def _part_block(e, l: int, tabs: FlatTables, nested: bool = False):
-    if type(e) is Anticlimber and not nested:
-        sub = _slot_block(e.sub, l, tabs, nested=True)
-        return None if sub is None else [float(ANTICLIMBER), e.gap[l], float(e.sub.n_guards), *sub]
-    if type(e) is SideBuffers and not nested:
-        one = _member_leaf(e.one, l, tabs)
-        return None if one is None else [float(SIDE_BUFFERS), e.n_parallel[l], *one]
-    return _leaf_block(e, l, tabs)
-
-
-def _series_block(e: Series, i: int, tabs: FlatTables):
-    """Two members, each a parallel or a part (rate independent: the schema checks it)."""
-    head, blocks = [float(SERIES)], []
-    at = 7
-    for member, g0 in ((e.A, 0), (e.B, e.A.n_guards)):
-        if not member.present[i]:
-            return None
-        part = member.parts[member.part_of[i]]
-        if type(part.elem) is Series:  # a series of series: the kernel has series at the top only
-            return None
-        b = _tree_block(part.elem, int(member.local[i]), tabs)
-        if b is None:
-            return None
-        head += [float(at + len(blocks)), float(member.offset), float(g0)]
-        blocks += b
-    return head + blocks
-
-
-def _tree_block(e, i: int, tabs: FlatTables):
-    if type(e) is Series:
-        return _series_block(e, i, tabs)
-    if type(e) is not Parallel:
-        return _part_block(e, i, tabs)
-    head = [float(PARALLEL), float(len(e.slots))]
-    blocks: list[float] = []
-    at = 2 + 3 * len(e.slots)
-    for k, slot in enumerate(e.slots):
-        b = _slot_block(slot, i, tabs, nested=False)
-        if b is None:
-            return None
-        head += [float(at + len(blocks)), float(e.cols[k].start), float(e.gcols[k].start)]
-        blocks += b
-    return head + blocks
-
-
-def _tree(e, tabs: FlatTables):
-    """Any element lowered as a tree of parts (crash composites, and rubber, hydraulic, screw coupling and
-    side buffers as one-part trees): ``consists.kernel.composites``."""
-    if e.n_guards > 64:  # the buffer of consists.kernel.rhs.guard_values
-        return None
-    rows = [_tree_block(e, i, tabs) for i in range(e.n)]
-    if any(r is None for r in rows):
-        return None
-    pf = np.zeros((e.n, max(len(r) for r in rows)))
-    for i, r in enumerate(rows):
-        pf[i, : len(r)] = r
     ik = np.zeros((e.n, 4), dtype=np.int64)
-    ik[:, 0] = e.n_guards
-    return TREE, pf, ik
-
-
-_ELEMENTS = {FrictionReal: _direct(FRICTION_REAL), Spring: _direct(SPRING),
-             FrictionTheoretical: _direct(FRICTION_THEORETICAL),
-             CouplerStack: _tree, CrumpleZone: _tree, Anticlimber: _tree, Parallel: _tree,
-             ScrewCoupling: _tree, Rubber: _tree, SideBuffers: _tree, Hydraulic: _tree, Series: _tree}
+    if kind == TREE:
+        ik[:, 0] = e.n_guards
+    return kind, pf, ik
 
 
 def lower(system):
@@ -156,12 +66,11 @@ def lower(system):
     iks, pfs = [], []
     for key in conns._keys:
         g = conns.groups[key]
-        fn = _ELEMENTS.get(type(g.elem))
-        if fn is None:
-            return None, f"element model {key!r} has no compiled kernel"
-        lowered = fn(g.elem, tabs)
+        lowered = _lowered(g.elem, tabs)
         if lowered is None:
-            return None, f"element model {key!r} has a part without a compiled kernel (or one that can lock)"
+            why = ("has no compiled kernel" if not isinstance(g.elem, KernelFamily)
+                   else f"has more than {MAX_TREE_GUARDS} guards per instance")
+            return None, f"element model {key!r} {why}"
         kind, pf, tab = lowered
         ik = np.zeros((g.elem.n, 8), dtype=np.int64)
         ik[:, 0] = kind

@@ -23,7 +23,8 @@ from drawbar.consists.forces.pneumatic import (brake_capacity, brake_force, brak
 from drawbar.consists.forces.resistance import running_resistance
 from drawbar.consists.forces.traction import tractive_effort
 
-from .composites import tree_force, tree_guards, tree_rest
+from drawbar.buffers.tree import tree_bounds, tree_force, tree_guards, tree_rest, tree_rigid
+
 from .elements import (FRICTION_REAL, FRICTION_THEORETICAL, FT_LOCKED, NEVER, SPRING, TREE, friction_real,
                        friction_theoretical, friction_theoretical_bounds, spring)
 
@@ -45,7 +46,7 @@ def _instance(kind, i, u, w, z, pf, ik, tx, ty, g, go, active, scratch):
         return max(friction_real(pf, i, 0, z, 0, u, w, tx, ty, g, go, active), 0.0)
     if kind == SPRING:
         return max(spring(pf, i, 0, z, 0, u, w, g, go, active), 0.0)
-    return max(friction_theoretical(i, u, w, z, pf, g, go, active), 0.0)
+    return max(friction_theoretical(pf, i, 0, z, 0, u, w, g, go, active), 0.0)
 
 
 @njit(cache=True, inline="always")
@@ -181,9 +182,12 @@ def evaluate_into(t, y, P, D, out, tmp):
         elif kind == SPRING:
             f = max(spring(pf, i, 0, z, 0, u, w, g, ik[i, 3], a_), 0.0)
         else:
-            f = max(friction_theoretical(i, u, w, z, pf, g, ik[i, 3], a_), 0.0)
-        if kind == FRICTION_THEORETICAL and a_ and z[i, 0] == FT_LOCKED:
-            blo, bhi = friction_theoretical_bounds(i, u, pf)
+            f = max(friction_theoretical(pf, i, 0, z, 0, u, w, g, ik[i, 3], a_), 0.0)
+        if a_ and ((kind == FRICTION_THEORETICAL and z[i, 0] == FT_LOCKED) or (kind == TREE and tree_rigid(pf, i, z))):
+            if kind == TREE:
+                blo, bhi = tree_bounds(pf, i, z, u, tx, ty, scratch)
+            else:
+                blo, bhi = friction_theoretical_bounds(pf, i, 0, u)
             rigid[j] = True
             lo[j] = blo if s > 0 else -bhi
             hi[j] = bhi if s > 0 else -blo
@@ -270,11 +274,14 @@ def evaluate_into(t, y, P, D, out, tmp):
         for q in range(nc):
             if rk[q] == 1:
                 a[ri[q]] = 0.0
-    for i in range(ni):  # guards of locked gears: the constraint force against its bounds
+    for i in range(ni):  # guards of locked gears and rigid trees: the constraint force against the bounds
         j = ik[i, 1]
         if act[i] and rigid[j]:
             fm = sg[i] * S[j]
-            blo, bhi = friction_theoretical_bounds(i, iu[i], pf)
+            if ik[i, 0] == TREE:
+                tree_guards(pf, i, z, iu[i], iw[i], fm, g, ik[i, 3], ik[i, 4], True, tx, ty, scratch)
+                continue
+            blo, bhi = friction_theoretical_bounds(pf, i, 0, iu[i])
             g[ik[i, 3]] = fm - bhi
             g[ik[i, 3] + 1] = blo - fm
     for b in range(nb):  # the brakes' slip and stop guards (consists/forces/pneumatic.py)
@@ -330,7 +337,7 @@ def guard_values(y, cand, P, D, out, scratch, gbuf):
             out[q] = NEVER
             continue
         kind = ik[i, 0]
-        if kind == FRICTION_THEORETICAL and z[i, 0] == FT_LOCKED:
+        if (kind == FRICTION_THEORETICAL and z[i, 0] == FT_LOCKED) or (kind == TREE and tree_rigid(pf, i, z)):
             return False
         off = off_c[j] if s > 0 else -off_t[j]
         u = s / scale[j] * (d - off)

@@ -19,11 +19,11 @@ def test_benchmarks_run_quick(tmp_path):
                        capture_output=True, text=True, timeout=1200)
     assert p.returncode == 0, p.stdout + p.stderr
     rows = json.loads(out.read_text())
-    assert [r["name"][:3] for r in rows] == ["PB1", "PB2", "PB3", "PB4", "PB5", "PB6", "anc"]
+    assert [r["name"][:3] for r in rows] == ["PB1", "PB2", "PB3", "PB4", "PB5", "PB6", "CRA", "anc"]
     assert not [r for r in rows if "error" in r]
     for r in rows[:4]:
         assert r["wall_s"] > 0 and r["baseline_wall_s"] > 0
-    pb1, pb2, pb3, pb4, pb5, pb6, anchor = rows
+    pb1, pb2, pb3, pb4, pb5, pb6, crash, anchor = rows
     doc1, doc2 = pb1_doc(True), pb2_doc(True)
     # PB1: the whole interval simulated, on the compiled path, with events; emergency braking without
     # traction: every car slower than it started, none stopped yet after 3 s from 60 km/h
@@ -50,6 +50,10 @@ def test_benchmarks_run_quick(tmp_path):
     assert pb6["sim_s"] == pytest.approx(doc1["run"]["t_end_s"]) and pb6["cost_ratio"] > 0
     assert pb6["pipe_events"] >= 2 * (pb6["vehicles"] - 1) and pb6["states"] > 3 * pb6["vehicles"]
     assert 0 <= pb6["peak_force_change_pct"] < 0.5
+    # CRASH: every crash case and every train with unlike gears in series ran on the compiled path
+    assert len(crash["rows"]) == 5 and crash["baseline_us_per_vehicle_sim_s"] > 0
+    for r in crash["rows"]:
+        assert r["kernel"] == "compiled" and r["sim_s"] > 0 and r["cost_ratio_vs_pb1"] > 0, r
     # ANCHOR: both sides ran the same chain to the same end and agree on where the head stopped
     assert anchor["drawbar_vs_anchor_cost_ratio"] > 0
     assert abs(anchor["head_distance_diff_pct"]) < 1.0

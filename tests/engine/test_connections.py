@@ -36,7 +36,7 @@ def test_solid_gear_is_released_only_while_unloading():
     el = FrictionTheoretical([FrictionTheoreticalParams(kL_N_per_m=20e6, kU_N_per_m=5e6, travel_m=T)])
     z = el.initial_state()
     z[:, 0] = SOLID
-    pf = np.array([[el.kL[0], el.kU[0], el.travel[0], el.ks[0], el.f_bottom[0]]])
+    pf = el.kernel_arrays()[0]  # the block the train kernel reads
     cases = {  # (u, w): whether the release guard fires
         (T + 1e-3, -0.5): False,  # in the solid, unloading: not yet at the travel
         (T - 1e-6, -0.5): True,  # back below the travel, unloading: released
@@ -48,7 +48,7 @@ def test_solid_gear_is_released_only_while_unloading():
         f = el.force(ua, wa, z)
         assert bool(el.guards(ua, wa, f, z)[0, 0] > 0) == fires, (u, w)
         g = np.zeros(2)
-        kernel_ft(0, u, w, z, pf, g, 0, True)
+        kernel_ft(pf, 0, 0, z, 0, u, w, g, 0, True)
         assert bool(g[0] > 0) == fires, ("kernel", u, w)
 
 

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from drawbar.consists.builder import build
+from drawbar.consists.integrator import Integrator, SolverOptions
 from drawbar.consists.kernel import attach
 from drawbar.consists.run import simulate, summary
 from drawbar.consists.scenario import ScenarioError, validate
@@ -77,6 +78,15 @@ def unlike_real_gears() -> dict:
     two unlike real-characteristic gears in series (``buffers/series.py``), a tree of the kernel."""
     doc = aar_freight()
     doc["vehicles"]["loco"]["gear"] = "tf880-class"
+    return doc
+
+
+def unlike_lockable_gears(loco_gear: str = "aar-standard-friction") -> dict:
+    """The freight emergency braking with another gear on the locomotive than the wagons' theoretical
+    friction gears: at the loco-wagon interface a series (``buffers/series.py``) with a member that locks
+    (a rigid mode). With a theoretical gear on the loco too, both members lock and the series is rigid."""
+    doc = example("freight_emergency_braking.toml", 14.0)
+    doc["vehicles"]["loco"]["gear"] = loco_gear
     return doc
 
 
@@ -143,6 +153,8 @@ def _systems():
     yield "freight, theoretical gears", example("freight_emergency_braking.toml")
     yield "aar freight", aar_freight()
     yield "unlike real gears in series", unlike_real_gears()
+    yield "real and theoretical gears in series", unlike_lockable_gears()
+    yield "two theoretical gears in series", unlike_lockable_gears("russian-friction-theoretical")
     yield "hilly, velocity-blend gears", hilly_real_gears()
     yield "sprung impact", sprung_impact()
     yield "shunting impact", example("shunting_impact.toml")
@@ -217,11 +229,13 @@ def _both(doc):
 
 @pytest.mark.parametrize("doc", [example("two_car_impact.toml"), example("shunting_impact.toml"),
                                  example("rescue_braking.toml", 15.0), example("freight_emergency_braking.toml", 14.0),
-                                 aar_freight(), unlike_real_gears(), hilly_real_gears(), sprung_impact(), traction_then_dynamic_brake(),
+                                 aar_freight(), unlike_real_gears(), unlike_lockable_gears(),
+                                 unlike_lockable_gears("russian-friction-theoretical"),
+                                 hilly_real_gears(), sprung_impact(), traction_then_dynamic_brake(),
                                  uic_freight(), side_buffer_impact(), side_buffer_impact("sprung_pair"),
                                  hydraulic_impact("gas_unit"), hydraulic_impact("metered")],
                          ids=["two_car_impact", "shunting_impact", "rescue_braking", "freight_emergency", "aar_freight",
-                              "unlike_real_gears",
+                              "unlike_real_gears", "real_and_theoretical_in_series", "two_theoretical_in_series",
                               "hilly_real", "sprung_impact", "traction_dynamic_brake", "uic_freight",
                               "side_buffer_impact", "sprung_side_buffers", "hydraulic_gas", "hydraulic_metered"])
 def test_runs_equal_the_reference(doc):
@@ -253,11 +267,14 @@ def test_runs_equal_the_reference(doc):
     (hilly_real_gears(), {"brake_hold", "slack_closed_buff", "slack_closed_draft"}),
     (aar_freight(), {"reversal", "on_loading", "on_unloading", "brake_hold"}),
     (unlike_real_gears(), {"reversal", "on_loading", "on_unloading", "brake_hold"}),
+    (unlike_lockable_gears(), {"lock", "unlock_loading", "unlock_unloading", "reversal"}),
+    (unlike_lockable_gears("russian-friction-theoretical"), {"lock", "unlock_loading", "unlock_unloading"}),
     (sprung_impact(), {"bottoming", "solid_released", "contact", "slack_closed_buff"}),
     (example("freight_emergency_braking.toml", 14.0), {"lock", "unlock_loading", "unlock_unloading"}),
     (traction_then_dynamic_brake(), {"throttle", "dynamic_brake", "slack_closed_draft"}),
     (side_buffer_impact(), {"contact", "bottoming", "solid_released", "slack_closed_draft", "separation"}),
-], ids=["hilly", "aar", "unlike_real", "sprung", "theoretical", "traction", "side_buffers"])
+], ids=["hilly", "aar", "unlike_real", "real_and_theoretical", "two_theoretical", "sprung", "theoretical",
+        "traction", "side_buffers"])
 def test_the_cases_reach_the_modes_they_are_meant_to_compare(doc, kinds):
     """The comparisons above prove little unless the cases reach these modes and events."""
     k, _ = _both(doc)
@@ -274,29 +291,56 @@ def test_the_cases_have_every_lowered_external_force():
             "DynamicBrake"} <= names
 
 
-def unlike_freight_gears() -> dict:
-    """A loco with a theoretical friction gear and a wagon with a spring buffer: the two unlike gears
-    in series at their interface (``buffers/series.py``), with a member that can lock (a rigid mode),
-    which the kernel's trees do not take."""
+def test_a_series_with_a_locking_member_locks_on_the_compiled_path():
+    """The interface connection itself (the series) logs its member's locks, and both members are
+    locked at once somewhere in the run with theoretical gears on both cars (the series rigid)."""
+    for gear, both in (("aar-standard-friction", False), ("russian-friction-theoretical", True)):
+        doc = unlike_lockable_gears(gear)
+        sc = validate(doc)
+        system, _ = build(sc)
+        assert attach(system, "compiled") == "compiled"
+        key = next(k for k, g in system.conns.groups.items() if type(g.elem).__name__ == "Series")
+        g = system.conns.groups[key]
+        seen_rigid = []
+        integrator = Integrator(system, SolverOptions(rtol=sc.solver.rtol))
+        original = system.conns.reset
+
+        def spy(*args, **kwargs):
+            out = original(*args, **kwargs)
+            seen_rigid.append(bool(g.elem.rigid(g.z).any()))
+            return out
+
+        system.conns.reset = spy
+        result = integrator.run(doc["run"]["t_end_s"])
+        names = {system.conns.names[j] for j in g.conn}
+        kinds = {e.kind for e in result.events if e.element in names}
+        assert {"lock", "unlock_loading"} <= kinds, kinds
+        assert any(seen_rigid) == both
+
+
+def many_paths_impact() -> dict:
+    """A car whose end is a parallel of 33 crumple zones: 67 guards per instance, more than the compiled
+    kernel's guard buffer holds."""
+    zone = {"model": "crumple_zone", "crush_m": [0.01, 0.3], "force_N": [5e5, 5e5]}
     return {
         "run": {"t_end_s": 0.05},
-        "vehicles": {"loco": {"kind": "locomotive", "mass_kg": 90e3, "length_m": 20.0, "gear": "mt2-theoretical"},
-                     "wagon": {"kind": "wagon", "mass_kg": 60e3, "length_m": 14.0, "gear": "spring-buffer-1MN"}},
-        "consists": [{"name": "t", "vehicles": ["loco", "wagon"], "speed_kmh": 5.0}],
+        "vehicles": {"car": {"kind": "wagon", "mass_kg": 40e3, "length_m": 14.0, "gear": "many"}},
+        "gears": {"many": {"model": "parallel", "parts": [zone] * 33}},
+        "consists": [{"name": "a", "vehicles": ["car"]}, {"name": "b", "vehicles": ["car"], "speed_kmh": 5.0,
+                                                          "gap_m": 0.001}],
     }
 
 
 def test_auto_falls_back_and_compiled_refuses_with_the_path():
-    doc = unlike_freight_gears()  # unlike gears in series with a member that can lock: not compiled
+    doc = many_paths_impact()
     doc["solver"] = {}
-    sc = validate(doc)
-    result, system, _ = simulate(sc, "")
-    assert result.kernel.startswith("reference: element model 'series'")
+    result, system, _ = simulate(validate(doc), "")
+    assert result.kernel.startswith("reference: element model 'parallel' has more than 64 guards")
     doc["solver"]["kernel"] = "compiled"
     with pytest.raises(ScenarioError) as exc:
         simulate(validate(doc), "")
     path, msg = exc.value.problems[0]
-    assert path == "solver.kernel" and "without a compiled kernel" in msg
+    assert path == "solver.kernel" and "more than 64 guards" in msg
 
 
 CRASH_KINDS = {"tube_crush_start", "tube_crush_stop", "tube_exhausted", "shear_off", "free_motion", "gear_bottoming",

@@ -42,19 +42,20 @@ def test_v2_theoretical_friction_gear(kL, kU, rel, kernel):
     assert "lock" in kinds and "unlock_unloading" in kinds  # the vertical transition is a locked mode
 
 
-def test_v3_constant_force_crush_into_wall(rel):
+def test_v3_constant_force_crush_into_wall(rel, kernel):
     m, v, fp, ke = 40e3, 5.0, 400e3, 50e6
     tube = {"model": "deformation_tube", "crush_force_N": fp, "elastic_stiffness_N_per_m": ke}
-    s, rec = run_doc(pair_doc(tube, m, None, v, t_end=1.5), kernel="reference")  # no compiled twin
+    s, rec = run_doc(pair_doc(tube, m, None, v, t_end=1.5), kernel=kernel)
     c = s["connections"][0]
     assert rel(c["max_gear_travel_m"], m * v**2 / (2 * fp) + fp / (2 * ke)) < 1e-3
     assert rel(c["dissipated_J"], m * v**2 / 2 - fp**2 / (2 * ke)) < 1e-3
 
 
-def test_v4_perfectly_plastic_interface(rel):
+def test_v4_perfectly_plastic_interface(rel, kernel):
     m1, m2, v = 50e3, 150e3, 3.0
-    tube = {"model": "deformation_tube", "crush_force_N": 500e3}  # rigid-plastic, ke = inf
-    s, rec = run_doc(pair_doc(tube, m1, m2, v, t_end=2.0), kernel="reference")  # no compiled twin
+    tube = {"model": "deformation_tube", "crush_force_N": 500e3}  # rigid-plastic, ke = inf: it locks
+    s, rec = run_doc(pair_doc(tube, m1, m2, v, t_end=2.0), kernel=kernel)
+    assert {"crush_start", "crush_stop"} <= {e["kind"] for e in s["events"]}
     absorbed = s["energy"]["dissipated_J"]
     assert rel(absorbed, m1 * m2 * v**2 / (2 * (m1 + m2))) < 1e-3
     vf = s["final_speeds_mps"]
@@ -67,8 +68,11 @@ def test_v4_perfectly_plastic_interface(rel):
     ({"model": "spring", "k_N_per_m": 20e6}, "reference"),
     ({"model": "friction_theoretical", "kL_N_per_m": 20e6, "eta": 0.6}, "compiled"),
     ({"model": "friction_theoretical", "kL_N_per_m": 20e6, "eta": 0.6}, "reference"),
+    ({"model": "deformation_tube", "crush_force_N": 300e3, "elastic_stiffness_N_per_m": 30e6}, "compiled"),
     ({"model": "deformation_tube", "crush_force_N": 300e3, "elastic_stiffness_N_per_m": 30e6}, "reference"),
-])  # the deformation tube alone has no compiled twin
+    ({"model": "deformation_tube", "crush_force_N": 300e3}, "compiled"),  # rigid-plastic: locks
+    ({"model": "shear_off", "shear_force_N": 400e3, "stiffness_N_per_m": 50e6}, "compiled"),
+])
 def test_v5_v6_momentum_and_energy_three_cars(gear, kernel):
     doc = pair_doc(gear, 60e3, 60e3, 2.5, t_end=1.5)
     doc["vehicles"]["front"]["gear"] = "g"
