@@ -27,7 +27,7 @@ on every connection; dissipated energy = work - stored, and must never decrease.
 
 Hooks. The methods of :class:`Element` are the whole protocol: abstract ones every model writes, the
 others with a default a model overrides when it needs to (``is_rate_independent``, ``describe``,
-``rest_stroke``, ``engage``, ...). Nothing outside this list is looked up on an element.
+``rest_stroke``, ``engage``, ``can_lock``, ...). Nothing outside this list is looked up on an element.
 
 Adding a model is adding one file with a subclass to ``buffers/`` or ``crash/``: the one registry
 (``consists/registry.py``) finds it there by its ``model`` name. Its force and guards are written once,
@@ -183,6 +183,11 @@ class Element(ABC):
     def bounds(self, u: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Admissible force interval of rigid instances."""
         return np.zeros(self.n), np.full(self.n, np.inf)
+
+    def can_lock(self) -> np.ndarray:
+        """Mask of instances that have a rigid mode at all (default none): only theirs are asked, in the
+        compiled train's evaluation, whether they are rigid now."""
+        return np.zeros(self.n, dtype=bool)
 
     @abstractmethod
     def guards(self, u: np.ndarray, w: np.ndarray, f: np.ndarray, z: np.ndarray) -> np.ndarray:

@@ -106,6 +106,12 @@ class Member:
             out[part.idx] = part.elem.rigid(self._z(z, part))
         return out
 
+    def can_lock(self) -> np.ndarray:
+        out = np.zeros(self.n, dtype=bool)
+        for part in self.parts:
+            out[part.idx] = part.elem.can_lock()
+        return out
+
     def reset(self, i, k, u, w, f, z) -> str:
         return self._apply(i, z, lambda e, loc, zz: e.reset(loc, k, u, w, f, zz))
 

@@ -131,6 +131,9 @@ class FrictionTheoretical(KernelFamily, Element):
         self.ks = self.col("k_solid_N_per_m")
         self.f_bottom = self.kL * self.travel
 
+    def can_lock(self):
+        return np.ones(self.n, dtype=bool)
+
     def locked_stiffness_N_per_m(self):
         return np.full(self.n, np.inf)  # locks rigidly
 

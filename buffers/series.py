@@ -114,6 +114,9 @@ class Series(TreeFamily, Element):
         ua, wa = series_members(*self._arrays_for(u, w, z))
         return ua, u - ua, wa, w - wa
 
+    def can_lock(self):
+        return self.A.can_lock() | self.B.can_lock()
+
     def reset(self, i, k, u, w, f, z):
         uA, uB, wA, wB = (a[i] for a in self._strokes(np.full(self.n, u), np.full(self.n, w), z))
         rA, rB = self.A.rigid(z)[i], self.B.rigid(z)[i]

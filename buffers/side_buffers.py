@@ -71,6 +71,9 @@ class SideBuffers(TreeFamily, Element):
         """Instance ``i`` as a part of a tree (``buffers.tree``): ``n_parallel``, then one buffer's block."""
         return [float(SIDE_BUFFERS), self.n_parallel[i], *self.one.block(i, tabs)]
 
+    def can_lock(self):
+        return self.one.can_lock()
+
     def reset(self, i, k, u, w, f, z):
         return self.one.reset(i, k, u, w, f / self.n_parallel[i], z)
 

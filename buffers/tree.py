@@ -69,6 +69,7 @@ AC_OPEN, AC_CONTACT = 0, 1  # an anticlimber's modes (crash/anticlimber.py)
 # for every literal argument it is called with (a literal 0 and an int64 are two specialisations)
 ROOT = np.int64(0)  # the instance's own block and state start at column 0
 MEMBER_A, MEMBER_B = np.int64(0), np.int64(1)
+ACTIVE = np.bool_(True)  # (a literal True would compile tree_guards once more)
 
 
 # --- leaves ----------------------------------------------------------------------------------------
@@ -282,26 +283,43 @@ def node_bounds(pf, i, o, z, zo, u, tx, ty, scratch):
     return part_bounds(pf, i, o, z, zo, u)
 
 
+@njit(cache=True, inline="always")
+def _compliant_remainder(pf, i, o, z, zo, u, f, tx, ty, scratch):
+    """``(any path rigid, f minus the compliant paths' forces)`` of the parallel at ``o``: what its rigid
+    paths carry between them (only computed when there is one)."""
+    rigid = False
+    for k in range(int(pf[i, o + 1])):
+        ob, zb = _path(pf, i, o, zo, k)
+        if part_rigid(pf, i, ob, z, zb):
+            rigid = True
+    rem = f
+    if rigid:
+        for k in range(int(pf[i, o + 1])):
+            ob, zb = _path(pf, i, o, zo, k)
+            if not part_rigid(pf, i, ob, z, zb):
+                rem -= part_force(pf, i, ob, z, zb, u, 0.0, tx, ty, scratch)
+    return rigid, rem
+
+
+@njit(cache=True, inline="always")
+def _share(pf, i, ob, z, zb, u, any_rigid, rem, tx, ty, scratch):
+    """``(force of the path at ob, remainder left)``: a compliant path its own force, the rigid ones in
+    turn the remainder up to their upper bounds."""
+    if any_rigid and part_rigid(pf, i, ob, z, zb):
+        take = min(rem, part_bounds(pf, i, ob, z, zb, u)[1])
+        return take, rem - take
+    return part_force(pf, i, ob, z, zb, u, 0.0, tx, ty, scratch), rem
+
+
 @njit(cache=True)
 def path_share(pf, i, o, z, zo, u, f, k, tx, ty, scratch):
-    """The force path ``k`` of the parallel at ``o`` carries when the whole carries ``f``: a compliant
-    path its own force, the rigid ones in turn the remainder up to their upper bounds."""
-    rem = f
-    n = int(pf[i, o + 1])
-    for q in range(n):
+    """The force path ``k`` of the parallel at ``o`` carries when the whole carries ``f``."""
+    any_rigid, rem = _compliant_remainder(pf, i, o, z, zo, u, f, tx, ty, scratch)
+    take = 0.0
+    for q in range(k + 1):
         ob, zb = _path(pf, i, o, zo, q)
-        if not part_rigid(pf, i, ob, z, zb):
-            rem -= part_force(pf, i, ob, z, zb, u, 0.0, tx, ty, scratch)
-    for q in range(n):
-        ob, zb = _path(pf, i, o, zo, q)
-        if part_rigid(pf, i, ob, z, zb):
-            take = min(rem, part_bounds(pf, i, ob, z, zb, u)[1])
-            rem -= take
-        else:
-            take = part_force(pf, i, ob, z, zb, u, 0.0, tx, ty, scratch)
-        if q == k:
-            return take
-    return 0.0
+        take, rem = _share(pf, i, ob, z, zb, u, any_rigid, rem, tx, ty, scratch)
+    return take
 
 
 @njit(cache=True)
@@ -309,10 +327,11 @@ def node_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty, scratch):
     if pf[i, o] == PARALLEL:
         if z[i, zo + 1] > 0:
             g[go] = 1.0  # pending free-motion event
+        any_rigid, rem = _compliant_remainder(pf, i, o, z, zo, u, f, tx, ty, scratch)
         for k in range(int(pf[i, o + 1])):
             b = o + 2 + 3 * k
             ob, zb, gk = o + int(pf[i, b]), zo + int(pf[i, b + 1]), int(pf[i, b + 2])
-            fk = path_share(pf, i, o, z, zo, u, f, k, tx, ty, scratch)
+            fk, rem = _share(pf, i, ob, z, zb, u, any_rigid, rem, tx, ty, scratch)
             part_guards(pf, i, ob, z, zb, u, w, fk, g, go + gk, tx, ty)
         return
     part_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty)
@@ -378,19 +397,29 @@ def _series_stiffness(pf, i, m, z, um, tx, ty, scratch):
 
 
 @njit(cache=True)
-def series_strokes(pf, i, z, u, w, tx, ty, scratch):
-    """``(u_A, w_A, rigid_A, rigid_B)``: member A's stroke and rate. A rigid member keeps its stroke
-    (``z[i, 1]``, ``z[i, 2]``) and the other takes all the motion; else the split of the stroke, and the
-    rate split in the ratio of the compliances (``w_A k_A = w_B k_B``)."""
+def series_stroke(pf, i, z, u, tx, ty, scratch):
+    """``(u_A, rigid_A, rigid_B)``: member A's stroke. A rigid member keeps its stroke (``z[i, 1]``,
+    ``z[i, 2]``) and the other takes all the motion; else the split."""
     oa, za = _member(pf, i, MEMBER_A)
     ob, zb = _member(pf, i, MEMBER_B)
     ra = node_rigid(pf, i, oa, z, za)
     rb = node_rigid(pf, i, ob, z, zb)
     if ra:
-        return z[i, 1], 0.0, ra, rb
+        return z[i, 1], ra, rb
     if rb:
-        return u - z[i, 2], w, ra, rb
-    ua = series_split(pf, i, z, u, tx, ty, scratch)
+        return u - z[i, 2], ra, rb
+    return series_split(pf, i, z, u, tx, ty, scratch), ra, rb
+
+
+@njit(cache=True)
+def series_strokes(pf, i, z, u, w, tx, ty, scratch):
+    """``(u_A, w_A, rigid_A, rigid_B)``: member A's stroke (:func:`series_stroke`) and rate: all of it or
+    none when a member is rigid, else split in the ratio of the compliances (``w_A k_A = w_B k_B``)."""
+    ua, ra, rb = series_stroke(pf, i, z, u, tx, ty, scratch)
+    if ra:
+        return ua, 0.0, ra, rb
+    if rb:
+        return ua, w, ra, rb
     ka = _series_stiffness(pf, i, MEMBER_A, z, ua, tx, ty, scratch)
     kb = _series_stiffness(pf, i, MEMBER_B, z, u - ua, tx, ty, scratch)
     ks = ka + kb
@@ -431,7 +460,7 @@ def series_guards(pf, i, z, u, w, f, g, go, tx, ty, scratch):
 @njit(cache=True)
 def tree_force(pf, i, z, u, w, tx, ty, scratch):
     if pf[i, 0] == SERIES:
-        ua, wa, ra, rb = series_strokes(pf, i, z, u, w, tx, ty, scratch)
+        ua, ra, rb = series_stroke(pf, i, z, u, tx, ty, scratch)
         if ra:
             return _member_force(pf, i, MEMBER_B, z, u - ua, tx, ty, scratch)
         return _member_force(pf, i, MEMBER_A, z, ua, tx, ty, scratch)
@@ -492,7 +521,7 @@ def tree_instances(u, w, f, z, pf, tx, ty, ng):
     F, G, scratch = np.empty(n), np.empty((n, max(ng, 1))), np.empty(4)
     for i in range(n):
         F[i] = tree_force(pf, i, z, u[i], w[i], tx, ty, scratch)
-        tree_guards(pf, i, z, u[i], w[i], f[i], G[i], ROOT, ng, True, tx, ty, scratch)
+        tree_guards(pf, i, z, u[i], w[i], f[i], G[i], ROOT, ng, ACTIVE, tx, ty, scratch)
     return F, G[:, :ng]
 
 

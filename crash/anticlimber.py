@@ -83,6 +83,9 @@ class Anticlimber(TreeFamily, Element):
         """Instance ``i`` as a part of a tree (``buffers.tree``): gap, the structure's guard count, its block."""
         return [float(ANTICLIMBER), self.gap[i], float(self.sub.n_guards), *self.sub.block(i, tabs)]
 
+    def can_lock(self):
+        return self.sub.can_lock()
+
     def reset(self, i, k, u, w, f, z):
         if k == 0:
             if z[i, 0] == OPEN:

@@ -126,6 +126,9 @@ class DeformationTube(KernelFamily, Element):
         # elastic deflection at Fp (0 for rigid-plastic)
         self.ue = np.where(self.rigid_plastic, 0.0, self.fp / self.ke)
 
+    def can_lock(self):
+        return self.rigid_plastic.copy()  # rigid below the crush force, a locked mode
+
     def initial_state(self):
         z = np.zeros((self.n, self.n_state))
         z[:, 0] = np.where(self.rigid_plastic, PLASTIC, ELASTIC)

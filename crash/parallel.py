@@ -109,6 +109,12 @@ class Parallel(TreeFamily, Element):
             blocks += slot.block(i, tabs)
         return head + blocks
 
+    def can_lock(self):
+        out = np.zeros(self.n, dtype=bool)
+        for s in self.slots:
+            out |= s.can_lock()
+        return out
+
     def reset(self, i, k, u, w, f, z):
         if k == 0:
             z[i, 1] = 0.0

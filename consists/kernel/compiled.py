@@ -80,8 +80,8 @@ class CompiledSystem:
         self._zs = [(a, b, conns.groups[k]) for k, (a, b) in self.ranges.items()]
         # the families that may have a rigid mode: theoretical friction gears, and trees (a part may lock)
         kinds = P[4][:, 0]
-        self._lockable = [conns.groups[k] for k, (a, b) in self.ranges.items()
-                          if b > a and kinds[a] in (FRICTION_THEORETICAL, TREE)]
+        self._lockable = [g for g in (conns.groups[k] for k, (a, b) in self.ranges.items() if b > a and
+                                      kinds[a] in (FRICTION_THEORETICAL, TREE)) if g.elem.can_lock().any()]
         self._side = np.zeros(system.m, dtype=np.int64)
         self._off_t = np.zeros(system.m)
         self._has_draft = np.zeros(system.m, dtype=bool)

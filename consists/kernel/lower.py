@@ -54,8 +54,9 @@ def _lowered(e, tabs: FlatTables):
     for i, r in enumerate(rows):
         pf[i, : len(r)] = r
     ik = np.zeros((e.n, 4), dtype=np.int64)
-    if kind == TREE:
+    if kind == TREE:  # its guard count, and whether it has a part that locks (rhs asks only those)
         ik[:, 0] = e.n_guards
+        ik[:, 1] = e.can_lock()
     return kind, pf, ik
 
 

@@ -174,16 +174,16 @@ def evaluate_into(t, y, P, D, out, tmp):
             rest_d[j] = rest
         # _instance and _rest written out: calling them here makes this loop about 2x slower (measured,
         # PB1: 11 -> 23 us per evaluation)
-        if kind == TREE:
+        if kind == TREE:  # (its guards after the constraint solve, below: a rigid tree's need its force)
             f = max(tree_force(pf, i, z, u, w, tx, ty, scratch), 0.0)
-            tree_guards(pf, i, z, u, w, f, g, ik[i, 3], ik[i, 4], a_, tx, ty, scratch)
         elif kind == FRICTION_REAL:
             f = max(friction_real(pf, i, 0, z, 0, u, w, tx, ty, g, ik[i, 3], a_), 0.0)
         elif kind == SPRING:
             f = max(spring(pf, i, 0, z, 0, u, w, g, ik[i, 3], a_), 0.0)
         else:
             f = max(friction_theoretical(pf, i, 0, z, 0, u, w, g, ik[i, 3], a_), 0.0)
-        if a_ and ((kind == FRICTION_THEORETICAL and z[i, 0] == FT_LOCKED) or (kind == TREE and tree_rigid(pf, i, z))):
+        if a_ and ((kind == FRICTION_THEORETICAL and z[i, 0] == FT_LOCKED)
+                   or (kind == TREE and ik[i, 5] != 0 and tree_rigid(pf, i, z))):
             if kind == TREE:
                 blo, bhi = tree_bounds(pf, i, z, u, tx, ty, scratch)
             else:
@@ -274,13 +274,16 @@ def evaluate_into(t, y, P, D, out, tmp):
         for q in range(nc):
             if rk[q] == 1:
                 a[ri[q]] = 0.0
-    for i in range(ni):  # guards of locked gears and rigid trees: the constraint force against the bounds
+    # the trees' guards (one call site: LLVM then inlines it, about 10 % of PB2's evaluation), and the
+    # guards of locked gears: their constraint force against their bounds
+    for i in range(ni):
         j = ik[i, 1]
-        if act[i] and rigid[j]:
+        locked = act[i] and rigid[j]
+        if ik[i, 0] == TREE:
+            tree_guards(pf, i, z, iu[i], iw[i], sg[i] * S[j] if locked else fi[i], g, ik[i, 3], ik[i, 4], act[i], tx, ty,
+                        scratch)
+        elif locked:
             fm = sg[i] * S[j]
-            if ik[i, 0] == TREE:
-                tree_guards(pf, i, z, iu[i], iw[i], fm, g, ik[i, 3], ik[i, 4], True, tx, ty, scratch)
-                continue
             blo, bhi = friction_theoretical_bounds(pf, i, 0, iu[i])
             g[ik[i, 3]] = fm - bhi
             g[ik[i, 3] + 1] = blo - fm
@@ -337,7 +340,8 @@ def guard_values(y, cand, P, D, out, scratch, gbuf):
             out[q] = NEVER
             continue
         kind = ik[i, 0]
-        if (kind == FRICTION_THEORETICAL and z[i, 0] == FT_LOCKED) or (kind == TREE and tree_rigid(pf, i, z)):
+        if (kind == FRICTION_THEORETICAL and z[i, 0] == FT_LOCKED) or (kind == TREE and ik[i, 5] != 0
+                                                                        and tree_rigid(pf, i, z)):
             return False
         off = off_c[j] if s > 0 else -off_t[j]
         u = s / scale[j] * (d - off)

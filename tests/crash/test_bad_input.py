@@ -53,17 +53,17 @@ def test_good_input_validates():
     validate(copy.deepcopy(trains_doc()))
 
 
-@pytest.mark.parametrize("element,field,words", [
-    ({"model": "parallel", "parts": [end(), GEAR]}, "parts[0]", "not a parallel"),
-    ({"model": "anticlimber", "gap_m": 0.1, "structure": end()}, "structure", "plain element"),
-    ({"model": "side_buffers", "buffer": {"model": "side_buffers", "buffer": GEAR}}, "buffer", "not a composite"),
-    ({"model": "series", "a": {"model": "series", "a": GEAR, "b": zone()}, "b": GEAR}, "a", "not another series"),
+@pytest.mark.parametrize("element,field,words,given", [
+    ({"model": "parallel", "parts": [end(), GEAR]}, "parts[0]", "not a parallel", "parallel"),
+    ({"model": "anticlimber", "gap_m": 0.1, "structure": end()}, "structure", "plain element", "parallel"),
+    ({"model": "side_buffers", "buffer": {"model": "side_buffers", "buffer": GEAR}}, "buffer", "not a composite",
+     "side_buffers"),
+    ({"model": "series", "a": {"model": "series", "a": GEAR, "b": zone()}, "b": GEAR}, "a", "not another series",
+     "series"),
 ])
-def test_a_composite_nested_deeper_than_the_tree_is_refused_with_its_field(element, field, words):
+def test_a_composite_nested_deeper_than_the_tree_is_refused_with_its_field(element, field, words, given):
     """The composites are compiled as trees of a fixed depth (buffers/tree.py): a deeper nesting is a
     clear error naming the field and what was given, not a silent fallback."""
-    doc = trains_doc(end_el=element)
-    (path, msg), = _problems(doc)
-    assert path.startswith("gears.end") and field in msg and words in msg, (path, msg)
-    assert repr(element[field if field != "parts[0]" else "parts"][0]["model"]
-                if field == "parts[0]" else element[field]["model"]) in msg
+    (path, msg), = _problems(trains_doc(end_el=element))
+    assert path.startswith("gears.end") and field in f"{path} {msg}" and words in msg, (path, msg)
+    assert f"got a {given!r}" in msg, msg
