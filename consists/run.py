@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import importlib.metadata as md
+from functools import lru_cache
 
 import numpy as np
 
@@ -15,13 +16,20 @@ from .system import TrainSystem
 
 
 def _versions() -> dict:
+    return dict(_installed_versions())  # (a copy: the caller's metadata may be changed)
+
+
+@lru_cache(maxsize=1)
+def _installed_versions() -> tuple:
+    """The versions of the packages a run's metadata names, read once per process (reading the installed
+    metadata costs about 10 ms, 8 % of a PB2 run)."""
     out = {}
     for pkg in ("drawbar", "numpy", "scipy", "pandas", "mcap", "rerun-sdk"):
         try:
             out[pkg] = md.version(pkg)
         except md.PackageNotFoundError:
             pass
-    return out
+    return tuple(out.items())
 
 
 def solver_options(sc: Scenario, rtol_factor: float = 1.0) -> SolverOptions:
