@@ -1,11 +1,13 @@
 """Every file in examples/ runs with ``drawbar run`` into summary.json (with its coupler_forces
-section), coupler_forces.csv and report.html, and the three agree with the run's summary."""
+section), coupler_forces.csv and report.html, and the three agree with the run's summary; each says it
+ran on the compiled path."""
 import json
 from pathlib import Path
 
 import pandas as pd
 import pytest
 
+from drawbar.consists.kernel import compiled_available
 from drawbar.service.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -17,6 +19,8 @@ def test_every_example_runs_into_report_files(tmp_path, path):
     out = tmp_path / path.stem
     assert main(["run", str(path), "--out", str(out), "--quiet", "--no-rrd"]) == 0
     s = json.loads((out / "summary.json").read_text())
+    if compiled_available():  # every shipped example runs on the compiled path (issue 13)
+        assert s["solver"]["kernel"] == "compiled", s["solver"]["kernel"]
     cf = s["coupler_forces"]
     df = pd.read_csv(out / "coupler_forces.csv")
     assert len(df) == len(s["connections"]) == len(cf["connections"]) == len(cf["envelope"]["max_tension_N"])
