@@ -235,14 +235,11 @@ NEVER = -1.0  # a guard value for 'this event cannot happen in the current mode'
 
 
 class SolidStopModes:
-    """Mixin for models with two modes, 0 (working) and 1 (solid beyond the travel ``self.T``): the
-    bottoming guard and reset, and leaving the solid stop. Put it before ``Element`` in the bases."""
+    """Mixin for models with two modes, 0 (working) and 1 (solid beyond the travel): the reset of the
+    bottoming guard (the guard itself is the model's compiled function), and leaving the solid stop. Put
+    it before ``Element`` in the bases."""
 
     n_guards = 1
-
-    def guards(self, u, w, f, z):
-        solid = z[:, 0] == 1
-        return np.where(solid, self.T - u, u - self.T)[:, None]
 
     def reset(self, i, k, u, w, f, z):
         if z[i, 0] == 1:
