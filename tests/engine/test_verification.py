@@ -42,6 +42,31 @@ def test_v2_theoretical_friction_gear(kL, kU, rel, kernel):
     assert "lock" in kinds and "unlock_unloading" in kinds  # the vertical transition is a locked mode
 
 
+def test_two_unlike_theoretical_gears_in_series(rel, kernel):
+    """V2 for two different theoretical friction gears meeting at an impact (``buffers/series.py``): on
+    loading the series line ``k = (1/kLa + 1/kLb)^-1``, so the peak is ``v sqrt(k mu)``; at the reversal
+    both lock (the series rigid) and each member unlocks onto its own unloading line when the force
+    falls to it, so the energy given back is what each holds on its unloading line at the peak,
+    ``sum F^2 kU_i / (2 kL_i^2)``, whichever unlocks first. Closed form from the two members' lines."""
+    m1, m2, v = 80e3, 60e3, 2.0
+    kla, kua, klb, kub = 20e6, 5e6, 30e6, 3e6
+    doc = pair_doc({"model": "friction_theoretical", "kL_N_per_m": klb, "kU_N_per_m": kub}, m1, m2, v, t_end=0.8)
+    doc["gears"]["front_gear"] = {"model": "friction_theoretical", "kL_N_per_m": kla, "kU_N_per_m": kua}
+    doc["vehicles"]["front"]["gear"] = "front_gear"
+    s, rec = run_doc(doc, kernel=kernel)
+    c = s["connections"][0]
+    k = 1.0 / (1.0 / kla + 1.0 / klb)
+    fm = v * math.sqrt(k * mu(m1, m2))
+    assert rel(c["max_compression_N"], fm) < 1e-3
+    e_in = 0.5 * mu(m1, m2) * v**2
+    e_back = 0.5 * fm**2 * (kua / kla**2 + kub / klb**2)
+    vf = s["final_speeds_mps"]
+    assert rel(vf[0] - vf[1], math.sqrt(2 * e_back / mu(m1, m2))) < 1e-3
+    assert rel(c["dissipated_J"], e_in - e_back) < 1e-3
+    kinds = [e["kind"] for e in s["events"] if e["element"] == c["name"]]
+    assert kinds.count("lock") == 2 and kinds.count("unlock_unloading") == 2, kinds
+
+
 def test_v3_constant_force_crush_into_wall(rel, kernel):
     m, v, fp, ke = 40e3, 5.0, 400e3, 50e6
     tube = {"model": "deformation_tube", "crush_force_N": fp, "elastic_stiffness_N_per_m": ke}
