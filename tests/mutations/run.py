@@ -112,6 +112,14 @@ MUTATIONS = (
         Edit("consists/kernel/solver.py", "ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = te, conn[q], codes[q]",
              "ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = t + th_end * h, conn[q], codes[q]"),
     ), ("tests/engine/test_kinks_inside_steps.py",)),
+    # the composites are written once, in the compiled tree (buffers/tree.py), for both paths
+    Mutation("series_lock_snapped_back", "a locked series member's force snapped within 1e-8 of its bound, more "
+             "than the mode selection's release margin (the bug of 2026-12-22)", (
+        Edit("buffers/tree.py", "SNAP_RTOL = 1e-10", "SNAP_RTOL = 1e-8"),
+    ), ("tests/engine/test_verification.py",)),
+    Mutation("series_locked_member_moves", "a locked series member keeps moving (its stroke not frozen)", (
+        Edit("buffers/tree.py", "    if ra:\n        return z[i, 1], ra, rb", "    if False:\n        return z[i, 1], ra, rb"),
+    ), ("tests/engine/test_verification.py",)),
     Mutation("kink_clamp_dropped", "a real friction gear in transition no longer clamped at the loading curve", (
         Edit("buffers/friction_real.py", "fq = max(fu, min(fl + ks * beyond, ln))", "fq = max(fu, ln)"),
     ), ("tests/engine/test_kinks_inside_steps.py", "tests/buffers/test_friction_real.py")),
