@@ -42,14 +42,17 @@ def test_v2_theoretical_friction_gear(kL, kU, rel, kernel):
     assert "lock" in kinds and "unlock_unloading" in kinds  # the vertical transition is a locked mode
 
 
-def test_two_unlike_theoretical_gears_in_series(rel, kernel):
+@pytest.mark.parametrize("kla,kua,klb,kub", [(20e6, 5e6, 30e6, 3e6), (30e6, 3e6, 20e6, 5e6)],
+                         ids=["front_unlocks_first", "rear_unlocks_first"])
+def test_two_unlike_theoretical_gears_in_series(rel, kernel, kla, kua, klb, kub):
     """V2 for two different theoretical friction gears meeting at an impact (``buffers/series.py``): on
     loading the series line ``k = (1/kLa + 1/kLb)^-1``, so the peak is ``v sqrt(k mu)``; at the reversal
     both lock (the series rigid) and each member unlocks onto its own unloading line when the force
     falls to it, so the energy given back is what each holds on its unloading line at the peak,
-    ``sum F^2 kU_i / (2 kL_i^2)``, whichever unlocks first. Closed form from the two members' lines."""
+    ``sum F^2 kU_i / (2 kL_i^2)``, whichever unlocks first (the one with the larger ``kU/kL``: both
+    orders, so that each member is once the locked one while the other moves). Closed form from the two
+    members' lines."""
     m1, m2, v = 80e3, 60e3, 2.0
-    kla, kua, klb, kub = 20e6, 5e6, 30e6, 3e6
     doc = pair_doc({"model": "friction_theoretical", "kL_N_per_m": klb, "kU_N_per_m": kub}, m1, m2, v, t_end=0.8)
     doc["gears"]["front_gear"] = {"model": "friction_theoretical", "kL_N_per_m": kla, "kU_N_per_m": kua}
     doc["vehicles"]["front"]["gear"] = "front_gear"
