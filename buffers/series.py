@@ -115,7 +115,7 @@ class Series(TreeFamily, Element):
         return ua, u - ua, wa, w - wa
 
     def can_lock(self):
-        return self.A.can_lock() | self.B.can_lock()
+        return self.A.can_lock() & self.B.can_lock()  # rigid as a whole only when both members are
 
     def reset(self, i, k, u, w, f, z):
         uA, uB, wA, wB = (a[i] for a in self._strokes(np.full(self.n, u), np.full(self.n, w), z))

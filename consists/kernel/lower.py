@@ -1,11 +1,13 @@
 """Lowering a :class:`~consists.system.TrainSystem` into the flat arrays of the compiled kernel.
 
-:func:`lower` returns ``None`` and a reason when some part has no compiled twin (the run then uses the
-numpy reference path, which supports everything). Layout:
+:func:`lower` returns ``None`` and a reason when a family cannot be lowered (not a ``KernelFamily``, or a
+tree with more guards than the event location's buffer holds); the run then takes the reference path,
+which calls the same models from Python. Layout:
 
 * instances of every element group, in the connection set's group order: ``ik`` (kind, connection,
-  role, first flat guard, loading table start/length, unloading table start/length), ``pf`` (float
-  parameters by kind, see :mod:`consists.kernel.elements`), curve tables concatenated in ``tx``/``ty``;
+  role, first flat guard, then four columns of the kind: for a tree its guard count and whether it has a
+  part that can lock, else zeros), ``pf`` (each instance's own block, ``block``: kind code first, see
+  :mod:`buffers.tree`), curve tables concatenated in ``tx``/``ty``;
 * connections: ``front``, ``rear``, initial stroke offset ``x0d``, ``scale`` (units in series),
   ``off_c``, ``has_buff``;
 * external forces, at most one of each lowered kind, with their index in the system's list
