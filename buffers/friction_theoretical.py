@@ -64,14 +64,22 @@ def locked_guards(pf, i, o, u, f, g, go):
     g[go], g[go + 1] = f - hi, lo - f
 
 
+@njit(cache=True, inline="always")
+def carried_guards(pf, i, o, z, zo, u, w, f, g, go):
+    """Its 2 guards into ``g[go:go+2]`` given the force it carries ``f`` (a locked gear's constraint force);
+    returns its force."""
+    force = friction_theoretical(pf, i, o, z, zo, u, w, g, go, True)
+    if z[i, zo] == LOCKED:
+        locked_guards(pf, i, o, u, f, g, go)
+    return force
+
+
 @njit(cache=True)
 def _instances(u, w, f, z, pf, tx, ty):
     F = np.empty(u.size)
     G = np.empty((u.size, 2))
     for i in range(u.size):
-        F[i] = friction_theoretical(pf, i, 0, z, 0, u[i], w[i], G[i], 0, True)
-        if z[i, 0] == LOCKED:
-            locked_guards(pf, i, 0, u[i], f[i], G[i], 0)
+        F[i] = carried_guards(pf, i, 0, z, 0, u[i], w[i], f[i], G[i], 0)
     return F, G
 
 

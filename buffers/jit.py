@@ -87,6 +87,13 @@ def njit(*args, **kwargs):
     return deco(args[0]) if args and callable(args[0]) else deco
 
 
+@njit(cache=True, inline="always")
+def rest_only(R):
+    """``_limits`` of a family whose only limit is a rest stroke ``R``: never rigid, no bounds."""
+    n = R.size
+    return R, np.zeros(n, dtype=np.bool_), np.zeros(n), np.full(n, np.inf)
+
+
 class FlatTables:
     """Curves concatenated for compiled code: a curve's points in ``x``, its forces and then (shifted by
     its length) its segment slopes in ``y``, found by ``(start, length)`` (the layout of
@@ -126,20 +133,29 @@ class KernelFamily:
     _arrays: tuple | None = None
     _limits = None
 
+    def blocks(self, tabs: FlatTables) -> np.ndarray:
+        """Every instance's block, one padded row each, their curves added to ``tabs`` (the family's own
+        tables, or the whole train's when the kernel lowers it)."""
+        rows = [self.block(i, tabs) for i in range(self.n)]
+        pf = np.zeros((self.n, max([len(r) for r in rows] + [1])))
+        for i, r in enumerate(rows):
+            pf[i, : len(r)] = r
+        return pf
+
     def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(pf, tx, ty)``: one row of parameters per instance and the curve tables they point into."""
         if self._arrays is None:
             tabs = FlatTables()
-            rows = [self.block(i, tabs) for i in range(self.n)]
-            pf = np.zeros((self.n, max([len(r) for r in rows] + [1])))
-            for i, r in enumerate(rows):
-                pf[i, : len(r)] = r
-            self._arrays = (pf, *tabs.arrays())
+            self._arrays = (self.blocks(tabs), *tabs.arrays())
         return self._arrays
 
+    @staticmethod
+    def _zc(z):
+        """``z`` as the compiled loops take it (C-contiguous floats)."""
+        return z if z.dtype == np.float64 and z.flags.c_contiguous else np.ascontiguousarray(z, dtype=float)
+
     def _run(self, u, w, f, z):
-        zc = z if z.dtype == np.float64 and z.flags.c_contiguous else np.ascontiguousarray(z, dtype=float)
-        return self._instances(self._vec(u), self._vec(w), self._vec(0.0 if f is None else f), zc,
+        return self._instances(self._vec(u), self._vec(w), self._vec(0.0 if f is None else f), self._zc(z),
                                *self.kernel_arrays())
 
     def _vec(self, a):  # (a writable C array always: a read-only one would compile the loop once more)
@@ -150,10 +166,9 @@ class KernelFamily:
         return np.array(np.broadcast_to(np.asarray(a, dtype=float), (n,)))
 
     def _limits_of(self, u, z):
-        if getattr(self, "_limits", None) is None:
+        if self._limits is None:
             return None
-        zc = z if z.dtype == np.float64 and z.flags.c_contiguous else np.ascontiguousarray(z, dtype=float)
-        return self._limits(self._vec(u), zc, *self.kernel_arrays())
+        return self._limits(self._vec(u), self._zc(z), *self.kernel_arrays())
 
     def rest_stroke(self, z):
         lim = self._limits_of(0.0, z)

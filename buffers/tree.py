@@ -47,7 +47,8 @@ from drawbar.crash.shear_off import SHEAR_OFF, shear_force, shear_guards, shear_
 from .base import NEVER
 from .composite import BIG
 from .friction_real import FRICTION_REAL, friction_real
-from .friction_theoretical import FRICTION_THEORETICAL, friction_theoretical, locked_guards
+from .friction_theoretical import FRICTION_THEORETICAL, friction_theoretical
+from .friction_theoretical import carried_guards as ft_guards
 from .friction_theoretical import LOCKED as FT_LOCKED
 from .friction_theoretical import bounds as ft_bounds
 from .hydraulic import HYDRAULIC, hydraulic_force, hydraulic_guards
@@ -118,9 +119,7 @@ def leaf_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty):
     elif kind == FRICTION_REAL:
         friction_real(pf, i, o, z, zo, u, w, tx, ty, g, go, True)
     elif kind == FRICTION_THEORETICAL:
-        friction_theoretical(pf, i, o, z, zo, u, w, g, go, True)
-        if z[i, zo] == FT_LOCKED:
-            locked_guards(pf, i, o, u, f, g, go)
+        ft_guards(pf, i, o, z, zo, u, w, f, g, go)
     elif kind == DEFORMATION_TUBE:
         tube_guards(pf, i, o, z, zo, u, w, f, g, go)
     elif kind == SHEAR_OFF:
@@ -568,5 +567,4 @@ class TreeFamily(KernelFamily):
 
     def _arrays_for(self, u, w, z):
         """Arguments of the loops above for all instances (``u``, ``w`` broadcast, ``z`` contiguous)."""
-        zc = z if z.dtype == np.float64 and z.flags.c_contiguous else np.ascontiguousarray(z, dtype=float)
-        return self._vec(u), self._vec(w), zc, *self.kernel_arrays()
+        return self._vec(u), self._vec(w), self._zc(z), *self.kernel_arrays()

@@ -20,7 +20,7 @@ from pydantic import Field, field_validator, model_validator
 
 from drawbar.buffers.base import NEVER, Element, ElementParams, Num, typical
 from drawbar.buffers.composite import BIG
-from drawbar.buffers.jit import KernelFamily, njit
+from drawbar.buffers.jit import KernelFamily, njit, rest_only
 from drawbar.buffers.spring import SpringParams
 
 from .deformation_tube import DeformationTubeParams
@@ -83,7 +83,7 @@ def _limits(u, z, pf, tx, ty):
     R = np.empty(n)
     for i in range(n):
         R[i] = stack_rest(z, i, 0)
-    return R, np.zeros(n, dtype=np.bool_), np.zeros(n), np.full(n, np.inf)
+    return rest_only(R)
 
 
 @njit(cache=True)

@@ -22,7 +22,7 @@ from pydantic import Field, model_validator
 
 from drawbar.buffers.base import NEVER, Element, ElementParams, Num, typical
 from drawbar.buffers.curves import table
-from drawbar.buffers.jit import KernelFamily, njit
+from drawbar.buffers.jit import KernelFamily, njit, rest_only
 
 RAMP, CRUSH, SURVIVAL, UNLOAD = 0, 1, 2, 3
 _EPS = 1e-12
@@ -67,7 +67,7 @@ def _limits(u, z, pf, tx, ty):
     R = np.empty(n)
     for i in range(n):
         R[i] = zone_rest(z, i, 0)
-    return R, np.zeros(n, dtype=np.bool_), np.zeros(n), np.full(n, np.inf)
+    return rest_only(R)
 
 
 @njit(cache=True)

@@ -123,8 +123,7 @@ class Parallel(TreeFamily, Element):
         for p, s in enumerate(self.slots):
             sl = self.gcols[p]
             if sl.start <= k < sl.stop:
-                zc = np.ascontiguousarray(z, dtype=float)
-                fk = path_shares(uu, np.full(self.n, f), zc, *self.kernel_arrays(), p)[i]
+                fk = path_shares(uu, np.full(self.n, f), self._zc(z), *self.kernel_arrays(), p)[i]
                 kind = s.reset(i, k - sl.start, u, w, float(fk), self._Z(z, p))
                 if kind == "shear_off":
                     rest = float(self.force(uu, np.zeros(self.n), z)[i])

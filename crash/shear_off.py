@@ -11,7 +11,7 @@ from pydantic import Field
 
 from drawbar.buffers.base import NEVER, Element, ElementParams, Num, typical
 from drawbar.buffers.composite import BIG
-from drawbar.buffers.jit import KernelFamily, njit
+from drawbar.buffers.jit import KernelFamily, njit, rest_only
 
 HOLDING, SHEARED = 0, 1
 SHEAR_OFF = 23  # its kind code in a parameter block (consists.kernel, buffers.tree)
@@ -52,7 +52,7 @@ def _limits(u, z, pf, tx, ty):
     R = np.empty(n)
     for i in range(n):
         R[i] = shear_rest(z, i, 0)
-    return R, np.zeros(n, dtype=np.bool_), np.zeros(n), np.full(n, np.inf)
+    return rest_only(R)
 
 
 class ShearOffParams(ElementParams):

@@ -12,7 +12,7 @@ from drawbar.consists.system import Aux, TrainSystem
 from drawbar.buffers.friction_real import EVENT_KINDS as FRICTION_REAL_EVENTS
 from drawbar.consists.recorder import Event
 
-from .elements import FRICTION_REAL, FRICTION_THEORETICAL, TREE
+from .elements import FRICTION_REAL
 from .lower import air_dynamic, guard_map, schedule_segments, side_instances
 from .rhs import evaluate_into, outputs, scratch
 from .solver import A, B, C, E, PD, advance, bracket, dense, flip_peaks, forces_at, step_into, track_peaks
@@ -78,10 +78,8 @@ class CompiledSystem:
         self.traction, self.dynamic_brake = kinds.get("Traction"), kinds.get("DynamicBrake")
         # the dynamic arrays, refilled in place at every sync
         self._zs = [(a, b, conns.groups[k]) for k, (a, b) in self.ranges.items()]
-        # the families that may have a rigid mode: theoretical friction gears, and trees (a part may lock)
-        kinds = P[4][:, 0]
-        self._lockable = [g for g in (conns.groups[k] for k, (a, b) in self.ranges.items() if b > a and
-                                      kinds[a] in (FRICTION_THEORETICAL, TREE)) if g.elem.can_lock().any()]
+        # the families with a rigid mode (theoretical friction gears, trees with parts that lock)
+        self._lockable = [g for g in conns.groups.values() if g.elem.can_lock().any()]
         self._side = np.zeros(system.m, dtype=np.int64)
         self._off_t = np.zeros(system.m)
         self._has_draft = np.zeros(system.m, dtype=bool)

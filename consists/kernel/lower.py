@@ -51,10 +51,7 @@ def _lowered(e, tabs: FlatTables):
     kind = _DIRECT.get(type(e), TREE)
     if kind == TREE and e.n_guards > MAX_TREE_GUARDS:
         return None
-    rows = [e.block(i, tabs) for i in range(e.n)]
-    pf = np.zeros((e.n, max([len(r) for r in rows] + [1])))
-    for i, r in enumerate(rows):
-        pf[i, : len(r)] = r
+    pf = e.blocks(tabs)
     ik = np.zeros((e.n, 4), dtype=np.int64)
     if kind == TREE:  # its guard count, and whether it has a part that locks (rhs asks only those)
         ik[:, 0] = e.n_guards

@@ -50,6 +50,15 @@ def _instance(kind, i, u, w, z, pf, ik, tx, ty, g, go, active, scratch):
 
 
 @njit(cache=True, inline="always")
+def _is_rigid(kind, i, ik, pf, z):
+    """Instance ``i`` is in a rigid mode now: a locked theoretical gear, or a tree with a part that can lock
+    (``ik[i, 5]``) and is rigid as a whole."""
+    if kind == FRICTION_THEORETICAL:
+        return z[i, 0] == FT_LOCKED
+    return kind == TREE and ik[i, 5] != 0 and tree_rigid(pf, i, z)
+
+
+@njit(cache=True, inline="always")
 def _rest(i, ik, pf, z):
     """Rest stroke of instance ``i`` (0 when absent or for a family without a permanent set)."""
     if i < 0 or ik[i, 0] != TREE:
@@ -182,8 +191,7 @@ def evaluate_into(t, y, P, D, out, tmp):
             f = max(spring(pf, i, 0, z, 0, u, w, g, ik[i, 3], a_), 0.0)
         else:
             f = max(friction_theoretical(pf, i, 0, z, 0, u, w, g, ik[i, 3], a_), 0.0)
-        if a_ and ((kind == FRICTION_THEORETICAL and z[i, 0] == FT_LOCKED)
-                   or (kind == TREE and ik[i, 5] != 0 and tree_rigid(pf, i, z))):
+        if a_ and _is_rigid(kind, i, ik, pf, z):
             if kind == TREE:
                 blo, bhi = tree_bounds(pf, i, z, u, tx, ty, scratch)
             else:
@@ -340,8 +348,7 @@ def guard_values(y, cand, P, D, out, scratch, gbuf):
             out[q] = NEVER
             continue
         kind = ik[i, 0]
-        if (kind == FRICTION_THEORETICAL and z[i, 0] == FT_LOCKED) or (kind == TREE and ik[i, 5] != 0
-                                                                        and tree_rigid(pf, i, z)):
+        if _is_rigid(kind, i, ik, pf, z):
             return False
         off = off_c[j] if s > 0 else -off_t[j]
         u = s / scale[j] * (d - off)
