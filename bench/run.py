@@ -245,6 +245,7 @@ def bench_pb2(quick: bool) -> dict:
 
 
 def bench_pb3(quick: bool) -> dict:
+    from drawbar.consists.integrator import Integrator
     from drawbar.consists.recorder import MultiRecorder
     from drawbar.logs.mcap_writer import McapRecorder
     from drawbar.logs.rerun_writer import RerunRecorder
@@ -256,10 +257,21 @@ def bench_pb3(quick: bool) -> dict:
                              RerunRecorder(Path(tmp) / "run.rrd", output_rate_hz=100.0)])
         result1, _, wall1 = _run(doc, recorder=rec)
         sizes = {p.name: p.stat().st_size / 1e6 for p in Path(tmp).iterdir()}
+        # the same with every step driven from Python (before the compiled loop wrote the samples, a
+        # recorder made every run take this path)
+        Integrator.compiled_loop = False
+        try:
+            rec = MultiRecorder([McapRecorder(Path(tmp) / "slow.mcap", output_rate_hz=100.0),
+                                 RerunRecorder(Path(tmp) / "slow.rrd", output_rate_hz=100.0)])
+            _, _, wall_slow = _run(doc, recorder=rec)
+        finally:
+            Integrator.compiled_loop = True
     return {
         "name": "PB3 outputs (MCAP + Rerun at 100 Hz)", "vehicles": system.n, "wall_s": wall1,
         "sim_s": result1.t_end_s, "rtf": result1.t_end_s / wall1, "baseline": "PB1 without outputs",
         "baseline_wall_s": wall0, "outputs_added_pct": 100 * (wall1 - wall0) / wall0,
+        "python_loop_wall_s": wall_slow, "compiled_loop_speedup": wall_slow / wall1,
+        "compiled_loop_steps_share": result1.counters["compiled_loop_steps"] / max(result1.counters["steps"], 1),
         "file_mb": sizes, "peak_force_change_pct": 100 * abs(_peak(result1) - _peak(result0)) / _peak(result0),
         "peak_rss_mb": _rss_mb(),
     }

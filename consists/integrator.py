@@ -165,14 +165,18 @@ class Integrator:
 
     def _sample(self, y, aux: Aux, track: bool = True):
         """Track the peaks (unless ``track`` is False) and send a recorder the sample."""
-        s = self.sys
-        x, v, W, Wext = s.split(y)
-        S = aux.S
         if track:
             self._track_peaks(aux)
-        if not self._listening:
-            return
-        d, dd, work, version = aux.d.copy(), aux.dd.copy(), W.copy(), s.conns.version
+        if self._listening:
+            self._send(aux.t, y.copy(), aux.a.copy(), aux.S.copy(), aux.d.copy(), aux.dd.copy())
+
+    def _send(self, t, y, a, S, d, dd):
+        """Send a recorder the sample of state ``y`` at ``t`` (arrays it may keep), with acceleration ``a``
+        and connection forces, strokes and stroke rates ``S, d, dd`` of its evaluation; the modes and
+        energies are those of the connection set now."""
+        s = self.sys
+        x, v, W, Wext = s.split(y)
+        work, version = W, s.conns.version
 
         def energy():
             if s.conns.version != version:  # read too late (only the last record of an interrupted run)
@@ -181,9 +185,9 @@ class Integrator:
             stored = s.conns.stored(d, dd)
             return stored, work - stored
 
-        fields = dict(t=aux.t, x=x.copy(), v=v.copy(), a=aux.a.copy(), force=S.copy(), stroke=d, stroke_rate=dd,
+        fields = dict(t=t, x=x, v=v, a=a, force=S, stroke=d, stroke_rate=dd,
                       mode=s.conns.mode_codes(), kinetic_J=s.kinetic(v), external_work_J=float(np.sum(Wext)), work_J=work,
-                      channels=s.channels(aux) if s.nq else {})
+                      channels=s.channels(t, y[s.q0:]) if s.nq else {})
         if self._lazy:
             self.rec.sample(LazySample(energy, **fields))
         else:
@@ -533,9 +537,9 @@ class Integrator:
             self._sample(y, aux)
             h = opt.first_step_s
             last_progress = wall0
-            # the compiled loop takes the steps whose events are all kinks it can reset itself (no samples
-            # for a recorder, no rate-dependent peak sampling there yet)
-            fast = (self.compiled_loop and s.kernel is not None and not self._listening
+            # the compiled loop takes the steps whose events are all kinks it can reset itself (with the samples
+            # for a recorder; no rate-dependent peak sampling there yet)
+            fast = (self.compiled_loop and s.kernel is not None
                     and not (opt.refine_peaks and bool(self._rate_dep.any())))
             passive = self._passive_times(schedule) if fast else {}
             while t < t_end - 1e-12:
@@ -553,8 +557,8 @@ class Integrator:
                         t, y, dy, aux, h, t_lim, t_end, passes, [passive[ts] for ts in passes])
                     t_stop = passes[n_pass] if n_pass < len(passes) else t_lim  # the next one not taken
                     g = s.guards(aux)
-                    if taken is None:  # its steps are done and tracked
-                        if why != YIELD:
+                    if taken is None:  # its steps are done, tracked and sampled
+                        if why == CASCADE or (why == STOP and t < t_end - 1e-12):  # a reset or a scheduled change
                             if why == CASCADE:
                                 dy, aux, g = self._settle(t, y)
                             t, dy, aux, g = self._scheduled(t, y, dy, aux, g, t_stop, t_end)
@@ -716,17 +720,15 @@ class Integrator:
         passive scheduled times ``passes`` (of the external forces ``owners``): its events logged, its
         counters added. Returns ``(why, t, y, dy, aux, h, taken, passes taken)``."""
         peaks = (self._peak_c, self._t_c, self._peak_t, self._t_t, self._stroke)
-        why, t, y, dy, aux, h, events, steps, rejected, n_eval, taken, inside, n_pass = self.sys.kernel.advance(
+        why, t, y, dy, aux, h, steps, rejected, n_eval, taken, inside, n_pass = self.sys.kernel.advance(
             t, y, dy, aux, h, t_stop, t_end, self.opt, self.err_scale, peaks, self.kinks_whole, passes=passes,
-            pass_owner=owners)
+            pass_owner=owners, log=self._log, sample=self._send if self._listening else None)
         self.n_kinks_in_step += inside
         self.n_passed_in_loop += n_pass
         self.n_steps += steps
         self.n_compiled_steps += steps
         self.n_rejected += rejected
         self.n_eval += n_eval
-        for e in events:
-            self._log(e)
         return why, t, y, dy, aux, h, taken, n_pass
 
     def _step(self, t, y, dy, h):

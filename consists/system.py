@@ -319,12 +319,12 @@ class TrainSystem:
         self.state_version += 1
         return f"{fe.name}:{self.body_names[body]}", -1, kind
 
-    def channels(self, aux: Aux) -> dict[str, np.ndarray]:
-        """The external forces' per-body series at the instant of ``aux`` (for the samples)."""
+    def channels(self, t: float, q: np.ndarray) -> dict[str, np.ndarray]:
+        """The external forces' per-body series at time ``t`` with their states ``q`` (for the samples)."""
         out: dict[str, np.ndarray] = {}
         for k, fe in enumerate(self.external):
             if fe.n_state:
-                out.update(fe.channels(aux.t, aux.q[self._q_slices[k]]))
+                out.update(fe.channels(t, q[self._q_slices[k]]))
         return out
 
     # --- mode selection at an event instant (consists/constraints.py) ------------------------------

@@ -3,6 +3,7 @@
 kernel's arrays after every reset (``sync``)."""
 from __future__ import annotations
 
+import bisect
 import functools
 
 import numpy as np
@@ -17,7 +18,7 @@ from .lower import air_dynamic, guard_map, schedule_segments, side_instances
 from .rhs import evaluate_into, outputs, scratch
 from .solver import A, B, C, E, PD, advance, bracket, dense, flip_peaks, forces_at, step_into, track_peaks
 from .solver import CASCADE, HANDOVER, NO_TRANSITION, STOP, YIELD  # noqa: F401  (re-exported: why advance returned)
-from .solver import SCHEDULE_PASSED, SLACK_CLOSED_BUFF, SLACK_CLOSED_DRAFT, SLACK_OPENED
+from .solver import NO_SIDE, SCHEDULE_PASSED, SLACK_CLOSED_BUFF, SLACK_CLOSED_DRAFT, SLACK_OPENED
 
 # the event kinds advance logs by code: a real friction gear's, the connection wrapper's
 _EVENT_KINDS = {**FRICTION_REAL_EVENTS, SLACK_CLOSED_BUFF: "slack_closed_buff", SLACK_CLOSED_DRAFT: "slack_closed_draft",
@@ -103,6 +104,8 @@ class CompiledSystem:
         self._yi = np.empty(P[2])  # (P[2]: the state size)
         cap = 4096  # events of one advance call
         self._ev = (np.zeros(cap), np.zeros(cap, dtype=np.int64), np.zeros(cap, dtype=np.int64), np.zeros((cap, 3)))
+        self._rec = {}  # the recorder's rows of one advance call, by whether a recorder listens (solver._row)
+        self._deltas = (np.zeros(cap, dtype=np.int64), np.zeros((cap, width)), np.zeros(cap, dtype=np.int64))
 
     def sync(self) -> None:
         """Copy the mode states (changed by the reference resets) into the kernel's arrays."""
@@ -192,15 +195,60 @@ class CompiledSystem:
         self.sync()
         return forces_at(y0, K, h, thetas, J, self.sys.n, self.P, self.D, PD)
 
+    def _rows(self, record: bool) -> tuple:
+        """The arrays ``solver.advance`` writes a recorder's samples into (``solver._row``) and the modes
+        its events set (``solver._delta``): 256 rows and room for one step's, or none."""
+        if record not in self._rec:
+            s = self.sys
+            rows = 256 + s.m + 3 if record else 0
+            self._rec[record] = (np.zeros(rows), np.zeros((rows, s.ny)), np.zeros((rows, s.n)), np.zeros((rows, s.m)),
+                                 np.zeros((rows, s.m)), np.zeros((rows, s.m)), np.zeros(rows, dtype=np.int64),
+                                 np.zeros(1, dtype=np.int64), *self._deltas)
+        return self._rec[record]
+
+    def _replay(self, rec, events, sample, log):
+        """Hand a recorder the rows of one ``advance`` call and log its events, in the order the Python loop
+        would: the events stamped before a row first, each event's change of mode applied to the connection
+        set before it is logged (so a sample's modes and energies are those at its instant)."""
+        conns = self.sys.conns
+        inst, zr, side_after = rec[8], rec[9], rec[10]
+        rows = {a: (a, b, g) for a, b, g in self._zs}
+        starts = sorted(rows)
+        k = 0
+
+        def upto(n_ev):
+            nonlocal k
+            while k < n_ev:
+                q, e = events[k]
+                i = int(inst[q])
+                if i >= 0:
+                    a, b, g = rows[starts[bisect.bisect_right(starts, i) - 1]]
+                    g.z[i - a] = zr[q, : g.z.shape[1]]
+                if side_after[q] != NO_SIDE:
+                    conns.side[int(self._ev[1][q])] = side_after[q]
+                conns.version += 1
+                if e is not None:
+                    log(e)
+                k += 1
+
+        for r in range(int(rec[7][0])):
+            upto(int(rec[6][r]))
+            sample(float(rec[0][r]), rec[1][r].copy(), rec[2][r].copy(), rec[3][r].copy(), rec[4][r].copy(), rec[5][r].copy())
+        upto(len(events))
+
     @_interruptible
     def advance(self, t, y, dy, aux, h, t_stop, t_end, opt, err_scale, peaks, kinks_whole=True, max_steps=2000,
-                passes=(), pass_owner=()):
+                passes=(), pass_owner=(), log=None, sample=None):
         """Steps in compiled code while every event is a real friction gear's kink (``solver.advance``):
-        ``(why, t, y, dy, aux, h, events, steps, rejected, evaluations, step, kinks kept inside steps)`` with ``step`` the
-        ``(y1, K, err, aux1)`` of a step handed over to the caller (``why == HANDOVER``), else None. The
-        gears' modes changed by the compiled resets are copied back into their families."""
+        ``(why, t, y, dy, aux, h, steps, rejected, evaluations, step, kinks kept inside steps, passes)`` with
+        ``step`` the ``(y1, K, err, aux1)`` of a step handed over to the caller (``why == HANDOVER``), else
+        None. Its events go to ``log`` (one call each, in order); with ``sample`` (a recorder listens), the
+        samples of its steps go to ``sample(t, y, a, S, d, dd)``, interleaved with the events as the Python
+        loop sends them. The gears' modes changed by the compiled resets are copied back into their families."""
         self.sync()
         ev_t, ev_j, ev_code, ev_v = self._ev
+        rec = self._rows(sample is not None)
+        rec[7][0] = 0
         conns = self.sys.conns
         # the slack events advance may apply itself: a coupling (not faces that have not coupled yet) whose
         # gears are real friction gears
@@ -210,31 +258,40 @@ class CompiledSystem:
         r = advance(t, y, dy, aux.kernel_out, h, t_stop, t_end, passes, pass_owner, opt.max_step_s, max_steps,
                     err_scale, opt.rtol,
                     opt.event_tol_s, opt.refine_peaks, kinks_whole, self.gmap, slack_ok, self.buff_inst, self.draft_inst,
-                    self.sys.n, self.P, self.D, A, B, C, E, PD, *peaks, ev_t, ev_j, ev_code, ev_v)
+                    self.sys.n, self.P, self.D, A, B, C, E, PD, *peaks, ev_t, ev_j, ev_code, ev_v, sample is not None, rec)
         why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, inside, n_pass = r
-        events = []
-        if n_ev:  # the modes and sides it changed, back into the connection set
-            for a, b, g in self._zs:
-                g.z[:] = self.z[a:b, : g.z.shape[1]]
-            np.copyto(conns.side, self._side)
-            conns.version += 1
-            names = conns.names
-            for q in range(n_ev):
-                if ev_code[q] == 0:
-                    continue
-                j = int(ev_j[q])
-                if ev_code[q] == SCHEDULE_PASSED:  # the external force names its own event (it changes nothing)
-                    fe = self.sys.external[j]
-                    events.append(Event(t=float(ev_t[q]), element=fe.name, kind=fe.on_schedule(float(ev_t[q])),
-                                        values={}))
-                    continue
-                events.append(Event(t=float(ev_t[q]), element=names[j], kind=_EVENT_KINDS[int(ev_code[q])],
-                                    values={"force_N": float(ev_v[q, 0]), "stroke_m": float(ev_v[q, 1]),
-                                            "stroke_rate_mps": float(ev_v[q, 2])}))
+        events = [(q, self._event(q)) for q in range(n_ev)]
+        try:
+            if sample is not None:
+                self._replay(rec, events, sample, log)
+            else:
+                for _, e in events:
+                    if e is not None:
+                        log(e)
+        finally:
+            if n_ev:  # the modes and sides it changed, back into the connection set (all of them, also when a
+                # logged event stopped the run)
+                for a, b, g in self._zs:
+                    g.z[:] = self.z[a:b, : g.z.shape[1]]
+                np.copyto(conns.side, self._side)
+                conns.version += 1
         if why == NO_TRANSITION:
             raise RuntimeError(f"friction_real: a guard fired that its mode has no transition for, at t = {t:.9f} s")
         taken = (y1, K, err, self._aux(t + h, y1, out1)) if why == HANDOVER else None
-        return why, t, y, dy, self._aux(t, y, out), h, events, steps, rejected, n_eval, taken, inside, n_pass
+        return why, t, y, dy, self._aux(t, y, out), h, steps, rejected, n_eval, taken, inside, n_pass
+
+    def _event(self, q: int) -> Event | None:
+        """Event ``q`` of the last ``advance`` call (None for a code 0: a guard without a transition)."""
+        ev_t, ev_j, ev_code, ev_v = self._ev
+        code, j, t = int(ev_code[q]), int(ev_j[q]), float(ev_t[q])
+        if code == 0:
+            return None
+        if code == SCHEDULE_PASSED:  # the external force names its own event (it changes nothing)
+            fe = self.sys.external[j]
+            return Event(t=t, element=fe.name, kind=fe.on_schedule(t), values={})
+        return Event(t=t, element=self.sys.conns.names[j], kind=_EVENT_KINDS[code],
+                     values={"force_N": float(ev_v[q, 0]), "stroke_m": float(ev_v[q, 1]),
+                             "stroke_rate_mps": float(ev_v[q, 2])})
 
     @_interruptible
     def track_peaks(self, aux, peak_c, t_c, peak_t, t_t, stroke):

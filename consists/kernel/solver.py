@@ -253,6 +253,53 @@ def track_peaks(t, S, d, side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke):
         _raise_peak(j, S[j], d[j], t, side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke)
 
 
+NO_SIDE = 2  # an event's side after it (``delta``): unchanged
+
+
+@njit(cache=True, inline="always")
+def _row(rec, t, y, out, n_ev):
+    """A sample for a recorder (``Integrator._sample``) into the next row of ``rec`` (from
+    ``CompiledSystem``): the state and its evaluation at ``t``, and how many events were logged before it
+    (the caller replays them first, with the modes they set, so that each sample sees its own modes)."""
+    r = rec[7][0]
+    rec[0][r] = t
+    for q in range(y.size):
+        rec[1][r, q] = y[q]
+    a, S, d, dd = out[4], out[1], out[2], out[3]
+    for q in range(a.size):
+        rec[2][r, q] = a[q]
+    for q in range(S.size):
+        rec[3][r, q] = S[q]
+        rec[4][r, q] = d[q]
+        rec[5][r, q] = dd[q]
+    rec[6][r] = n_ev
+    rec[7][0] = r + 1
+
+
+@njit(cache=True, inline="always")
+def _delta(rec, q, inst, z, side_after):
+    """What event ``q`` changed, for the replay of a recorder's samples: the mode state of element instance
+    ``inst`` after it (none when -1) and its connection's side after it (``NO_SIDE``: unchanged)."""
+    rec[8][q] = inst
+    if inst >= 0:
+        for c in range(z.shape[1]):
+            rec[9][q, c] = z[inst, c]
+    rec[10][q] = side_after
+
+
+@njit(cache=True)
+def flip_rows(raised, t0, y0, K, h, P, D, PD, tmp, rec, n_ev):
+    """The recorder's whole samples where a flip raised a peak (``Integrator._peak_samples``: a train
+    evaluation at each distinct fraction ``raised`` of the step, in time order)."""
+    if raised.size == 0:
+        return 0
+    th = np.unique(raised)
+    for u in th:
+        ym = dense(y0, K, h, u, PD)
+        _row(rec, t0 + u * h, ym, _evaluate(t0 + u * h, ym, P, D, tmp), n_ev)
+    return th.size
+
+
 PEAK_NEAR = _ref.Integrator.PEAK_NEAR
 STOP, YIELD, HANDOVER, CASCADE = _ref.STOP, _ref.YIELD, _ref.HANDOVER, _ref.CASCADE  # why advance returned
 NO_TRANSITION = 4
@@ -341,7 +388,7 @@ def _is_kink(q, gmap, ik, pf, z):
 
 @njit(cache=True, error_model="numpy")
 def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_tol, refine, gmap, n, P, D, PD, tmp,
-                 peak_c, t_c, peak_t, t_t, stroke, ev_t, ev_j, ev_code, ev_v, n_ev):
+                 peak_c, t_c, peak_t, t_t, stroke, ev_t, ev_j, ev_code, ev_v, n_ev, record, rec):
     """The kinks of real friction gears among the events ``cand`` of an accepted step that cross before
     ``th_end`` (the step's end when ``whole``, else the earliest other event, located by the caller;
     ``out_end``: the evaluation there), kept inside the step (``Integrator._kinks_before``): each
@@ -350,8 +397,8 @@ def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_
     ``whole``: no guard at all) is positive. At most one kink per connection, and none on a connection
     with another event before ``th_end``. Otherwise the modes are put back and the caller restarts at
     the earliest event. Returns ``(kept, evaluation at th_end in the new modes, evaluations made, events
-    logged so far)``; a kept set's flip peaks up to ``th_end`` are tracked in the old modes, which held
-    there."""
+    logged so far)``; a kept set's flip peaks up to ``th_end`` are tracked (and, when ``record``, sampled
+    into ``rec``) in the old modes, which held there."""
     ik, pf, tx, ty = P[4], P[5], P[6], P[7]
     z, side, off_c, off_t = D[0], D[1], P[12], D[2]
     nc = cand.size
@@ -425,14 +472,17 @@ def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_
     if refine:
         z_new = z.copy()
         z[:] = z_old
-        flip_peaks(y, K, h, out[1], out[3], out[13], out_end[1], out_end[3], out_end[13], th_end, n, P, D, PD,
-                   peak_c, t_c, peak_t, t_t, stroke, t)
+        raised = flip_peaks(y, K, h, out[1], out[3], out[13], out_end[1], out_end[3], out_end[13], th_end, n, P, D,
+                            PD, peak_c, t_c, peak_t, t_t, stroke, t)
+        if record:
+            n_eval += flip_rows(raised, t, y, K, h, P, D, PD, tmp, rec, n_ev)
         z[:] = z_new
     for r in range(nk):  # (no peak at a kink: the force goes on rising or falling through it)
         q = order[r]
         te = t + th[q] * h
         ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = te, conn[q], codes[q]
         ev_v[n_ev, 0], ev_v[n_ev, 1], ev_v[n_ev, 2] = vals[q, 0], vals[q, 1], vals[q, 2]
+        _delta(rec, n_ev, gmap[sel[q], 0], z, NO_SIDE)
         n_ev += 1
     return True, on, n_eval, n_ev
 
@@ -441,7 +491,7 @@ def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_
 def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_steps, sc, rtol, event_tol, refine,
             kinks_whole,
             gmap, slack_ok, buff_inst, draft_inst, n, P, D, A, B, C, E, PD, peak_c, t_c, peak_t, t_t, stroke,
-            ev_t, ev_j, ev_code, ev_v):
+            ev_t, ev_j, ev_code, ev_v, record, rec):
     """Steps of ``Integrator.run`` without returning to Python, while every event is a kink of a real
     friction gear (continuous force: ``friction_real`` reversals and returns onto a curve, bottoming)
     or the slack of a coupling whose gears are real friction gears (``slack_ok``) closing or opening.
@@ -452,6 +502,11 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
     ``passes``: the passive scheduled times before ``t_stop`` (``ExternalForce.schedule_is_passive``, of
     the external force ``pass_owner``), in order: a step ends exactly at each, which is then logged
     (``SCHEDULE_PASSED``) and evaluated afresh, as the Python loop's ``_scheduled`` does.
+
+    ``record``: a recorder listens. Every sample the Python loop would send it (each step's end, an event's
+    instant before and after its reset, the flips where a peak rose) is written into the rows of ``rec``,
+    stamped with the number of events logged before it, and each event's change of mode into ``rec``
+    (``_delta``), so that the caller replays both in order; the call yields before the rows run out.
 
     ``out``: the evaluation at ``(t, y)``. Returns ``(why, t, y, dy, evaluation at (t, y), h, events,
     steps, rejected, evaluations, y1, K, err, evaluation at y1, kinks kept inside steps, passes
@@ -466,6 +521,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
     z, side = D[0], D[1]
     track_side, off_c, off_t = D[1], P[12], D[2]
     cap = ev_t.size
+    rows_left = rec[0].size - side.size - 3  # (a step writes at most a row per connection and two more)
     n_ev = np.int64(0)  # (typed: a literal 0 would compile kinks_before once more)
     steps = 0
     rejected = 0
@@ -488,7 +544,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
         if t >= t_stop - 1e-12:
             why = STOP
             break
-        if steps >= max_steps or n_ev + 8 > cap:
+        if steps >= max_steps or n_ev + 8 > cap or (record and rec[7][0] > rows_left):
             why = YIELD
             break
         h = min(h, max_step, (passes[p] if p < passes.size else t_stop) - t)
@@ -533,7 +589,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
             if kinks_whole:
                 kept, on, ne, n_ev1 = kinks_before(t, y, K, h, g, out, cand, 1.0, y1, out1, WHOLE, event_tol, refine,
                                                    gmap, n, P, D, PD, tmp, peak_c, t_c, peak_t, t_t, stroke, ev_t, ev_j,
-                                                   ev_code, ev_v, n_ev)
+                                                   ev_code, ev_v, n_ev, record, rec)
                 n_eval += ne
                 if kept:
                     straddled += n_ev1 - n_ev
@@ -559,7 +615,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                     n_eval += ne
                     mixed, on, ne, n_ev1 = kinks_before(t, y, K, h, g, out, cand, th, ye, oute, BEFORE_EVENT, event_tol,
                                                         refine, gmap, n, P, D, PD, tmp, peak_c, t_c, peak_t, t_t, stroke,
-                                                        ev_t, ev_j, ev_code, ev_v, n_ev)
+                                                        ev_t, ev_j, ev_code, ev_v, n_ev, record, rec)
                     n_eval += ne
                     if mixed:
                         straddled += n_ev1 - n_ev
@@ -571,10 +627,14 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                 th, ye, oute, fired, ne = _locate(t, y, K, h, g, g1, cand, event_tol / h, P, D, PD, tmp)
                 n_eval += ne
                 if refine:
-                    flip_peaks(y, K, h, out[1], out[3], out[13], oute[1], oute[3], oute[13], th, n, P, D, PD,
-                               peak_c, t_c, peak_t, t_t, stroke, t)
+                    raised = flip_peaks(y, K, h, out[1], out[3], out[13], oute[1], oute[3], oute[13], th, n, P, D, PD,
+                                        peak_c, t_c, peak_t, t_t, stroke, t)
+                    if record:
+                        n_eval += flip_rows(raised, t, y, K, h, P, D, PD, tmp, rec, n_ev)
             te = t + th * h
             track_peaks(te, oute[1], oute[2], track_side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke)
+            if record:
+                _row(rec, te, ye, oute, n_ev)
             done = np.zeros(side.size, dtype=np.bool_)
             for q in range(nc):
                 if not fired[q]:
@@ -586,13 +646,17 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                 done[j] = True
                 if inst >= 0:
                     code = friction_real_reset(pf, inst, 0, z, 0, col, oute[8][inst], tx, ty)
+                    _delta(rec, n_ev, inst, z, NO_SIDE)
                 elif side[j] == 0:  # the slack closes: that side's gear engages from its initial state
                     side[j] = 1 if col == 0 else -1
-                    friction_real_engage(pf, buff_inst[j] if col == 0 else draft_inst[j], 0, z, 0)
+                    engaged = buff_inst[j] if col == 0 else draft_inst[j]
+                    friction_real_engage(pf, engaged, 0, z, 0)
                     code = SLACK_CLOSED_BUFF if col == 0 else SLACK_CLOSED_DRAFT
+                    _delta(rec, n_ev, engaged, z, side[j])
                 else:
                     side[j] = 0
                     code = SLACK_OPENED
+                    _delta(rec, n_ev, -1, z, 0)
                 ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = te, j, code
                 ev_v[n_ev, 0], ev_v[n_ev, 1], ev_v[n_ev, 2] = oute[1][j], oute[2][j], oute[3][j]
                 n_ev += 1
@@ -611,8 +675,10 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
             dy = out[0]
         elif nc == 0:
             if refine:
-                flip_peaks(y, K, h, out[1], out[3], out[13], out1[1], out1[3], out1[13], 1.0, n, P, D, PD,
-                           peak_c, t_c, peak_t, t_t, stroke, t)
+                raised = flip_peaks(y, K, h, out[1], out[3], out[13], out1[1], out1[3], out1[13], 1.0, n, P, D, PD,
+                                    peak_c, t_c, peak_t, t_t, stroke, t)
+                if record:
+                    n_eval += flip_rows(raised, t, y, K, h, P, D, PD, tmp, rec, n_ev)
             t, y, dy, out, g = t + h, y1, out1[0], out1, g1  # (not K[6]: K is rewritten by the next step)
             nxt = 1 - nxt
             steps += 1
@@ -627,6 +693,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
             t = passes[p]
             ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = t, pass_owner[p], SCHEDULE_PASSED
             ev_v[n_ev, 0], ev_v[n_ev, 1], ev_v[n_ev, 2] = 0.0, 0.0, 0.0
+            _delta(rec, n_ev, -1, z, NO_SIDE)
             n_ev += 1
             p += 1
             while p < passes.size and passes[p] <= t + 1e-12:
@@ -639,4 +706,6 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                 why = CASCADE
                 break
         track_peaks(t, out[1], out[2], track_side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke)
+        if record:
+            _row(rec, t, y, out, n_ev)
     return why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled, p
