@@ -120,6 +120,19 @@ MUTATIONS = (
     Mutation("series_locked_member_moves", "a locked series member keeps moving (its stroke not frozen)", (
         Edit("buffers/tree.py", "    if ra:\n        return z[i, 1], ra, rb", "    if False:\n        return z[i, 1], ra, rb"),
     ), ("tests/engine/test_verification.py",)),
+    # a recorder's samples from the compiled loop (consists/kernel/compiled.py: _replay, solver._row)
+    Mutation("replay_samples_before_events", "the compiled loop's samples handed over before any of its events", (
+        Edit("consists/kernel/compiled.py", "            upto(int(rec[6][r]))", "            upto(0)"),
+    ), ("tests/engine/test_compiled_loop_samples.py",)),
+    Mutation("replay_modes_not_applied", "the modes the compiled loop's events set not applied before their samples", (
+        Edit("consists/kernel/compiled.py", "                    g.z[i - a] = zr[q, : g.z.shape[1]]",
+             "                    pass"),
+    ), ("tests/engine/test_compiled_loop_samples.py",)),
+    Mutation("flip_samples_dropped", "no sample for a recorder where a flip raised a peak in a step without events", (
+        Edit("consists/kernel/solver.py",
+             "                    n_eval += flip_rows(raised, t, y, K, h, P, D, PD, tmp, rec, n_ev)\n            t, y, dy, out",
+             "                    pass\n            t, y, dy, out"),
+    ), ("tests/engine/test_compiled_loop_samples.py",)),
     Mutation("kink_clamp_dropped", "a real friction gear in transition no longer clamped at the loading curve", (
         Edit("buffers/friction_real.py", "fq = max(fu, min(fl + ks * beyond, ln))", "fq = max(fu, ln)"),
     ), ("tests/engine/test_kinks_inside_steps.py", "tests/buffers/test_friction_real.py")),
