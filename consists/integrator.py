@@ -134,6 +134,7 @@ class Integrator:
         self.n_passed_in_loop = 0  # passive scheduled times the compiled loop stepped through itself
         self._storm_t0, self._storm_i0 = 0.0, 0
         self._deferred: list[Event] | None = None  # the events of the settle under way
+        self._t_sent = -np.inf  # the time of the last sample sent to the recorder
         self._rate_dep = system.conns.rate_dependent()
         self._n_elements = system.m + sum(fe.n_guards for fe in system.external)
 
@@ -175,6 +176,7 @@ class Integrator:
         and connection forces, strokes and stroke rates ``S, d, dd`` of its evaluation; the modes and
         energies are those of the connection set now."""
         s = self.sys
+        self._t_sent = t
         x, v, W, Wext = s.split(y)
         work, version = W, s.conns.version
 
@@ -617,7 +619,9 @@ class Integrator:
                 last_progress = self._report(t, t_end, last_progress)
         except SimulationError as exc:
             status, reason = "incomplete", str(exc)
-            if self._listening:  # the state the run ended in (modes may have changed since the last sample)
+            # the state the run ended in (modes may have changed since the last sample), unless the compiled
+            # loop's samples, handed over when an event of its call stopped the run, went past it
+            if self._listening and t >= self._t_sent:
                 _, aux = self._eval(t, y)
                 self._sample(y, aux)
         result = self._result(t, y, ke0, wall0, status, reason)

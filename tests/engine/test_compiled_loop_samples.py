@@ -11,6 +11,7 @@ end of the call, or logged the events after the samples, fails here.
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -101,3 +102,21 @@ def test_plain_samples_too():
     slow, want = _recorded(doc, False, lazy=False)
     assert fast.counters["compiled_loop_steps"] > 0
     _same(got, want)
+
+
+def test_a_run_stopped_inside_a_compiled_call_keeps_its_samples_in_time_order():
+    """An event of a compiled call that stops the run (here: more than ``max_events``) is logged during the
+    replay, after the samples before it: the run ends incomplete with those samples, in time order, and
+    no sample from the call's start after them."""
+    sc = validate(copy.deepcopy(CASES["aar freight to standstill"][0]))
+    system, _ = build(sc)
+    attach(system, "compiled")
+    tape = _Tape(True)
+    opt = dataclasses.replace(solver_options(sc), max_events=300)
+    integrator = Integrator(system, opt, recorder=tape)
+    result = integrator.run(sc.run.t_end_s)
+    assert result.status == "incomplete" and "more than 300 events" in result.reason, result.reason
+    assert result.counters["compiled_loop_steps"] > 0
+    times = [item[1] for item in tape.items if item[0] == "sample"]
+    assert np.all(np.diff(times) >= 0)
+    assert sum(item[0] == "event" for item in tape.items) == 301
