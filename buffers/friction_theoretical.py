@@ -74,6 +74,32 @@ def carried_guards(pf, i, o, z, zo, u, w, f, g, go):
     return force
 
 
+LOCK, UNLOCK_LOADING, UNLOCK_UNLOADING, BOTTOMING, SOLID_RELEASED = 11, 12, 13, 14, 15  # reset codes
+EVENT_KINDS = {LOCK: "lock", UNLOCK_LOADING: "unlock_loading", UNLOCK_UNLOADING: "unlock_unloading",
+               BOTTOMING: "bottoming", SOLID_RELEASED: "solid_released"}
+
+
+@njit(cache=True, inline="always")
+def friction_theoretical_reset(z, i, zo, k):
+    """The mode switch of instance ``i`` after its guard ``k`` fired (edits ``z[i, zo]``); returns the
+    event's code (:data:`EVENT_KINDS`). The family's ``reset`` and the compiled loop both call it."""
+    m = z[i, zo]
+    if m == LOCKED:
+        z[i, zo] = LOADING if k == 0 else UNLOADING
+        return UNLOCK_LOADING if k == 0 else UNLOCK_UNLOADING
+    if m == LOADING and k == 1:
+        z[i, zo] = SOLID
+        return BOTTOMING
+    if m == SOLID:
+        # back at the travel limit while unloading (w < 0): the wedges slip at once onto the unloading
+        # line, the theoretical model's vertical transition at this stroke. A rigid lock here would need
+        # an impulse, since the stroke rate is not zero.
+        z[i, zo] = UNLOADING
+        return SOLID_RELEASED
+    z[i, zo] = LOCKED  # reversal in loading or unloading
+    return LOCK
+
+
 @njit(cache=True)
 def _instances(u, w, f, z, pf, tx, ty):
     F = np.empty(u.size)
@@ -152,21 +178,7 @@ class FrictionTheoretical(KernelFamily, Element):
     _limits = staticmethod(_limits)
 
     def reset(self, i, k, u, w, f, z):
-        m = z[i, 0]
-        if m == LOCKED:
-            z[i, 0] = LOADING if k == 0 else UNLOADING
-            return "unlock_loading" if k == 0 else "unlock_unloading"
-        if m == LOADING and k == 1:
-            z[i, 0] = SOLID
-            return "bottoming"
-        if m == SOLID:
-            # back at the travel limit while unloading (w < 0): the wedges slip at once onto the
-            # unloading line, the theoretical model's vertical transition at this stroke. A rigid
-            # lock here would need an impulse, since the stroke rate is not zero.
-            z[i, 0] = UNLOADING
-            return "solid_released"
-        z[i, 0] = LOCKED  # reversal in loading or unloading
-        return "lock"
+        return EVENT_KINDS[friction_theoretical_reset(z, int(i), 0, int(k))]
 
     def stored(self, u, z):
         solid = z[:, 0] == SOLID

@@ -31,6 +31,7 @@ def compiled_sources() -> list[Path]:
     the external forces, the integrator)."""
     return [*sorted((_ROOT / "buffers").glob("*.py")), *sorted((_ROOT / "crash").glob("*.py")),
             *sorted((_ROOT / "consists" / "kernel").glob("*.py")), *sorted((_ROOT / "consists" / "forces").glob("*.py")),
+            _ROOT / "consists" / "constraints.py",  # the rigid links' banded factor and solve
             _ROOT / "consists" / "integrator.py"]  # its coefficients and constants, frozen into the kernel
 
 

@@ -35,6 +35,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
+from drawbar.buffers.jit import njit
+
 CONN, BODY = 0, 1
 
 
@@ -108,6 +110,50 @@ class Links:
         return y
 
 
+@njit(cache=True)
+def band_cholesky(ab):
+    """The lower banded Cholesky factor of ``A`` (``ab[k, j] = A[j + k, j]``), in the same storage
+    (``cb[k, j] = L[j + k, j]``, the layout of ``scipy.linalg.cholesky_banded(lower=True)``): the column
+    form with its rank-one update of the band below (Golub & Van Loan, *Matrix Computations*, §4.3.5).
+    Returns ``(cb, ok)``, ``ok`` False where ``A`` is not positive definite. Written once, compiled: the
+    rigid solve of the reference path and the compiled loop's relinking after a lock use it alike."""
+    bw = ab.shape[0] - 1
+    n = ab.shape[1]
+    cb = ab.copy()
+    for j in range(n):
+        d = cb[0, j]
+        if not d > 0.0:
+            return cb, False
+        d = np.sqrt(d)
+        cb[0, j] = d
+        kn = min(bw, n - 1 - j)
+        for k in range(1, kn + 1):
+            cb[k, j] /= d
+        for q in range(1, kn + 1):  # A[j+p, j+q] -= L[j+p, j] L[j+q, j], p >= q
+            lq = cb[q, j]
+            for p in range(q, kn + 1):
+                cb[p - q, j + q] -= cb[p, j] * lq
+    return cb, True
+
+
+@njit(cache=True)
+def band_solve(cb, r):
+    """Solve ``L L^T x = r`` in place, ``L`` from :func:`band_cholesky`: forward then back substitution,
+    O(N bw)."""
+    bw = cb.shape[0] - 1
+    nc = r.size
+    for j in range(nc):
+        acc = r[j]
+        for k in range(1, min(bw, j) + 1):
+            acc -= cb[k, j - k] * r[j - k]
+        r[j] = acc / cb[0, j]
+    for j in range(nc - 1, -1, -1):
+        acc = r[j]
+        for k in range(1, min(bw, nc - 1 - j) + 1):
+            acc -= cb[k, j] * r[j + k]
+        r[j] = acc / cb[0, j]
+
+
 class RigidSolve(Links):
     """Banded Cholesky factor of ``A = T_R M^-1 T_R^T`` for rows in chain order (O(N) solves)."""
 
@@ -118,12 +164,16 @@ class RigidSolve(Links):
             return
         if np.any(self.ab[0] <= 0):
             raise ValueError("a locked connection joins two fixed bodies")
-        self.cb = sla.cholesky_banded(self.ab, lower=True)
+        self.cb, ok = band_cholesky(self.ab)
+        if not ok:
+            raise np.linalg.LinAlgError("the rigid links' matrix is not positive definite")
 
     def solve(self, r: np.ndarray) -> np.ndarray:
         if self.nr == 0:
             return np.zeros(0)
-        return sla.cho_solve_banded((self.cb, True), r)
+        x = np.array(r, dtype=float)
+        band_solve(self.cb, x)
+        return x
 
 
 def spanning_links(n: int, fixed: np.ndarray, rigid_conns, held_bodies, front, rear, prefer_frozen=()):

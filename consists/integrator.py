@@ -132,6 +132,7 @@ class Integrator:
         self.n_compiled_steps = 0  # of n_steps, those the compiled loop took
         self.n_kinks_in_step = 0  # events that were kinks located inside a step kept whole
         self.n_passed_in_loop = 0  # passive scheduled times the compiled loop stepped through itself
+        self.n_locks_in_loop = 0  # theoretical gears' locks the compiled loop applied itself
         self._storm_t0, self._storm_i0 = 0.0, 0
         self._deferred: list[Event] | None = None  # the events of the settle under way
         self._t_sent = -np.inf  # the time of the last sample sent to the recorder
@@ -724,11 +725,12 @@ class Integrator:
         passive scheduled times ``passes`` (of the external forces ``owners``): its events logged, its
         counters added. Returns ``(why, t, y, dy, aux, h, taken, passes taken)``."""
         peaks = (self._peak_c, self._t_c, self._peak_t, self._t_t, self._stroke)
-        why, t, y, dy, aux, h, steps, rejected, n_eval, taken, inside, n_pass = self.sys.kernel.advance(
+        why, t, y, dy, aux, h, steps, rejected, n_eval, taken, inside, n_pass, locks = self.sys.kernel.advance(
             t, y, dy, aux, h, t_stop, t_end, self.opt, self.err_scale, peaks, self.kinks_whole, passes=passes,
             pass_owner=owners, log=self._log, sample=self._send if self._listening else None)
         self.n_kinks_in_step += inside
         self.n_passed_in_loop += n_pass
+        self.n_locks_in_loop += locks
         self.n_steps += steps
         self.n_compiled_steps += steps
         self.n_rejected += rejected
@@ -784,6 +786,7 @@ class Integrator:
             counters={"steps": self.n_steps, "rejected": self.n_rejected, "evaluations": self.n_eval,
                       "events": len(self.events), "compiled_loop_steps": self.n_compiled_steps,
                       "kinks_inside_steps": self.n_kinks_in_step,
-                      "scheduled_passed_in_compiled_loop": self.n_passed_in_loop},
+                      "scheduled_passed_in_compiled_loop": self.n_passed_in_loop,
+                      "locks_in_compiled_loop": self.n_locks_in_loop},
             stored_J=stored, dissipated_J=dissipated, external_work_J=Wext.copy(),
         )

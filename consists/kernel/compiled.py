@@ -11,17 +11,19 @@ import numpy as np
 from drawbar.consists.system import Aux, TrainSystem
 
 from drawbar.buffers.friction_real import EVENT_KINDS as FRICTION_REAL_EVENTS
+from drawbar.buffers.friction_theoretical import EVENT_KINDS as FRICTION_THEORETICAL_EVENTS
+from drawbar.buffers.friction_theoretical import LOCK as FT_LOCK
 from drawbar.consists.recorder import Event
 
-from .elements import FRICTION_REAL
+from .elements import FRICTION_REAL, FRICTION_THEORETICAL
 from .lower import air_dynamic, guard_map, schedule_segments, side_instances
 from .rhs import evaluate_into, outputs, scratch
 from .solver import A, B, C, E, PD, advance, bracket, dense, flip_peaks, forces_at, step_into, track_peaks
-from .solver import CASCADE, HANDOVER, NO_TRANSITION, STOP, YIELD  # noqa: F401  (re-exported: why advance returned)
+from .solver import CASCADE, HANDOVER, LOCK_SPEED, NO_TRANSITION, STOP, YIELD  # noqa: F401  (why advance returned)
 from .solver import NO_SIDE, SCHEDULE_PASSED, SLACK_CLOSED_BUFF, SLACK_CLOSED_DRAFT, SLACK_OPENED
 
-# the event kinds advance logs by code: a real friction gear's, the connection wrapper's
-_EVENT_KINDS = {**FRICTION_REAL_EVENTS, SLACK_CLOSED_BUFF: "slack_closed_buff", SLACK_CLOSED_DRAFT: "slack_closed_draft",
+# the event kinds advance logs by code: a real or theoretical friction gear's, the connection wrapper's
+_EVENT_KINDS = {**FRICTION_REAL_EVENTS, **FRICTION_THEORETICAL_EVENTS, SLACK_CLOSED_BUFF: "slack_closed_buff", SLACK_CLOSED_DRAFT: "slack_closed_draft",
                 SLACK_OPENED: "slack_opened"}
 
 
@@ -98,6 +100,11 @@ class CompiledSystem:
         for inst in (self.buff_inst, self.draft_inst):
             direct &= (inst < 0) | (ik[np.maximum(inst, 0), 0] == FRICTION_REAL)
         self._real_gears = direct
+        # every part that can lock is a theoretical friction gear evaluated directly (no tree): the compiled
+        # loop may lock it itself (solver.relink)
+        lockable = {id(g) for g in self._lockable}
+        self._locks_direct = all(bool(np.all(ik[a:b, 0] == FRICTION_THEORETICAL)) for a, b, g in self._zs
+                                 if id(g) in lockable)
         self._in_consist = np.array([k != "contact" for k in conns.contact_kind], dtype=bool)
         # scratch of the evaluations and steps called from Python (their results are always new arrays)
         self._tmp, self._stage = scratch(P), outputs(P)
@@ -240,7 +247,7 @@ class CompiledSystem:
     def advance(self, t, y, dy, aux, h, t_stop, t_end, opt, err_scale, peaks, kinks_whole=True, max_steps=2000,
                 passes=(), pass_owner=(), log=None, sample=None):
         """Steps in compiled code while every event is a real friction gear's kink (``solver.advance``):
-        ``(why, t, y, dy, aux, h, steps, rejected, evaluations, step, kinks kept inside steps, passes)`` with
+        ``(why, t, y, dy, aux, h, steps, rejected, evaluations, step, kinks kept inside steps, passes, locks)`` with
         ``step`` the ``(y1, K, err, aux1)`` of a step handed over to the caller (``why == HANDOVER``), else
         None. Its events go to ``log`` (one call each, in order); with ``sample`` (a recorder listens), the
         samples of its steps go to ``sample(t, y, a, S, d, dd)``, interleaved with the events as the Python
@@ -255,10 +262,15 @@ class CompiledSystem:
         slack_ok = self._real_gears & (self._in_consist | conns.coupled)
         passes = np.asarray(passes, dtype=float)
         pass_owner = np.asarray(pass_owner, dtype=np.int64)
+        # the locks it may apply itself: none while a body is held or fixed or a force frozen (the rigid links
+        # would then need a spanning forest, consists.constraints.spanning_links)
+        s = self.sys
+        ft_ok = self._locks_direct and not (self._held.any() or self.stuck.any() or s.fixed.any() or s.frozen)
         r = advance(t, y, dy, aux.kernel_out, h, t_stop, t_end, passes, pass_owner, opt.max_step_s, max_steps,
                     err_scale, opt.rtol,
                     opt.event_tol_s, opt.refine_peaks, kinks_whole, self.gmap, slack_ok, self.buff_inst, self.draft_inst,
-                    self.sys.n, self.P, self.D, A, B, C, E, PD, *peaks, ev_t, ev_j, ev_code, ev_v, sample is not None, rec)
+                    self.sys.n, self.P, self.D, A, B, C, E, PD, *peaks, ev_t, ev_j, ev_code, ev_v, sample is not None, rec,
+                    ft_ok, opt.lock_speed_tol_mps)
         why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, inside, n_pass = r
         events = [(q, self._event(q)) for q in range(n_ev)]
         try:
@@ -277,8 +289,14 @@ class CompiledSystem:
                 conns.version += 1
         if why == NO_TRANSITION:
             raise RuntimeError(f"friction_real: a guard fired that its mode has no transition for, at t = {t:.9f} s")
+        if why == LOCK_SPEED:  # as Integrator._check_lock_entry says it
+            from drawbar.consists.integrator import SimulationError
+
+            raise SimulationError(f"{conns.names[int(n_pass)]} locked at stroke rate {h:.3g} m/s at t = {t:.6f} s "
+                                  "(a model error: locking needs zero stroke rate)")
         taken = (y1, K, err, self._aux(t + h, y1, out1)) if why == HANDOVER else None
-        return why, t, y, dy, self._aux(t, y, out), h, steps, rejected, n_eval, taken, inside, n_pass
+        locks = int(np.count_nonzero(ev_code[:n_ev] == FT_LOCK))
+        return why, t, y, dy, self._aux(t, y, out), h, steps, rejected, n_eval, taken, inside, n_pass, locks
 
     def _event(self, q: int) -> Event | None:
         """Event ``q`` of the last ``advance`` call (None for a code 0: a guard without a transition)."""

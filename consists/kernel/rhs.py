@@ -13,6 +13,7 @@ import numpy as np
 from numba import njit
 
 # the external forces' one implementation, in their own files (consists/forces/)
+from drawbar.consists.constraints import band_solve
 from drawbar.consists.forces.brake_pipe import air_guards, air_rates
 from drawbar.consists.forces.common import schedule_value
 from drawbar.consists.forces.curvature import curve_resistance
@@ -74,24 +75,6 @@ def _slack_guards(s, d, u, rest_b, rest_d, rest_act, has_buff, has_draft, off_c,
         return (d - off_c - scale * rest_b if has_buff else NEVER,
                 -d - off_t - scale * rest_d if has_draft else NEVER)
     return rest_act - u, NEVER
-
-
-@njit(cache=True)
-def band_solve(cb, r):
-    """Solve ``L L^T x = r`` in place, ``L`` in lower band storage (``cb[k, j] = L[j + k, j]``, as
-    scipy.linalg.cholesky_banded(lower=True) returns it): forward then back substitution, O(N bw)."""
-    bw = cb.shape[0] - 1
-    nc = r.size
-    for j in range(nc):
-        acc = r[j]
-        for k in range(1, min(bw, j) + 1):
-            acc -= cb[k, j - k] * r[j - k]
-        r[j] = acc / cb[0, j]
-    for j in range(nc - 1, -1, -1):
-        acc = r[j]
-        for k in range(1, min(bw, nc - 1 - j) + 1):
-            acc -= cb[k, j] * r[j + k]
-        r[j] = acc / cb[0, j]
 
 
 @njit(cache=True, inline="always")

@@ -12,6 +12,10 @@ from numba import njit
 from drawbar.consists import integrator as _ref
 
 from drawbar.buffers.friction_real import FRICTION_REAL, friction_real_engage, friction_real_kink, friction_real_reset
+from drawbar.buffers.friction_theoretical import FRICTION_THEORETICAL, LOCK as FT_LOCK, LOCKED as FT_LOCKED
+from drawbar.buffers.friction_theoretical import LOADING as FT_LOADING, UNLOADING as FT_UNLOADING
+from drawbar.buffers.friction_theoretical import friction_theoretical_reset
+from drawbar.consists.constraints import band_cholesky, band_solve
 
 from .rhs import connection_force, evaluate_into, guard_values, outputs, scratch
 
@@ -303,6 +307,7 @@ def flip_rows(raised, t0, y0, K, h, P, D, PD, tmp, rec, n_ev):
 PEAK_NEAR = _ref.Integrator.PEAK_NEAR
 STOP, YIELD, HANDOVER, CASCADE = _ref.STOP, _ref.YIELD, _ref.HANDOVER, _ref.CASCADE  # why advance returned
 NO_TRANSITION = 4
+LOCK_SPEED = 5  # a theoretical gear would lock at a stroke rate beyond the tolerance (a model error)
 SLACK_CLOSED_BUFF, SLACK_CLOSED_DRAFT, SLACK_OPENED = 101, 102, 103  # advance's event codes of the wrapper
 SCHEDULE_PASSED = 104  # a passive scheduled time stepped through (ev_j: the external force's index)
 
@@ -487,14 +492,93 @@ def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_
     return True, on, n_eval, n_ev
 
 
+@njit(cache=True)
+def relink(z, side, ik, front, rear, minv):
+    """The rigid links after a theoretical gear locked in the compiled loop: the locked connections in
+    chain order, the band of ``A = T_R M^-1 T_R^T`` and its factor, as ``TrainSystem._rigid_solver``
+    builds them with ``consists.constraints.chain_rows``, ``Links`` and ``band_cholesky`` when no body is
+    held or fixed (the only case the loop takes). Returns ``(kinds, indices, factor, ok)``."""
+    m = side.size
+    rigid = np.zeros(m, dtype=np.bool_)
+    for i in range(ik.shape[0]):
+        if ik[i, 0] == FRICTION_THEORETICAL and z[i, 0] == FT_LOCKED:
+            j, role = ik[i, 1], ik[i, 2]
+            if side[j] != 0 and (role == 0 or role == side[j]):
+                rigid[j] = True
+    conns = np.flatnonzero(rigid)
+    nr = conns.size
+    key = np.empty(nr)
+    for r in range(nr):
+        key[r] = 2 * min(front[conns[r]], rear[conns[r]]) + 1
+    ri = conns[np.argsort(key, kind="mergesort")]  # chain_rows: along the train, stable
+    n = minv.size
+    # the rows touching each body, in row order, with their signs (-1 the front body, +1 the rear)
+    cnt = np.zeros(n + 1, dtype=np.int64)
+    for r in range(nr):
+        cnt[front[ri[r]] + 1] += 1
+        cnt[rear[ri[r]] + 1] += 1
+    start = np.cumsum(cnt)
+    fill = start[:-1].copy()
+    rows = np.empty(2 * nr, dtype=np.int64)
+    sgn = np.empty(2 * nr)
+    for r in range(nr):
+        for b, sb in ((front[ri[r]], -1.0), (rear[ri[r]], 1.0)):
+            rows[fill[b]], sgn[fill[b]] = r, sb
+            fill[b] += 1
+    bw = 0
+    for b in range(n):
+        for a in range(start[b], start[b + 1]):
+            for c in range(a + 1, start[b + 1]):
+                bw = max(bw, abs(rows[c] - rows[a]))
+    ab = np.zeros((bw + 1, nr))
+    for b in range(n):
+        for a in range(start[b], start[b + 1]):
+            ab[0, rows[a]] += minv[b] * sgn[a] * sgn[a]
+            for c in range(a + 1, start[b + 1]):
+                q, r = max(rows[a], rows[c]), min(rows[a], rows[c])
+                ab[q - r, r] += minv[b] * sgn[c] * sgn[a]
+    for r in range(nr):
+        if ab[0, r] <= 0.0:
+            return np.zeros(nr, dtype=np.int64), ri, ab, False
+    cb, ok = band_cholesky(ab)
+    return np.zeros(nr, dtype=np.int64), ri, cb, ok
+
+
+@njit(cache=True)
+def project_speeds(v, ri, cb, front, rear, minv):
+    """Remove the relative speed across the locked connections ``ri`` (factor ``cb``), momentum-conserving:
+    ``TrainSystem.project_velocities`` with ``Links.apply``, ``solve`` and ``apply_T``, their sums in the
+    same order."""
+    nr = ri.size
+    lam = np.zeros(nr)
+    for q in range(nr):
+        lam[q] += -1.0 * v[front[ri[q]]]
+    for q in range(nr):
+        lam[q] += 1.0 * v[rear[ri[q]]]
+    band_solve(cb, lam)
+    out = np.zeros(v.size)
+    for q in range(nr):
+        out[front[ri[q]]] += -1.0 * lam[q]
+    for q in range(nr):
+        out[rear[ri[q]]] += 1.0 * lam[q]
+    for i in range(v.size):
+        v[i] -= minv[i] * out[i]
+
+
 @njit(cache=True, error_model="numpy")
 def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_steps, sc, rtol, event_tol, refine,
             kinks_whole,
             gmap, slack_ok, buff_inst, draft_inst, n, P, D, A, B, C, E, PD, peak_c, t_c, peak_t, t_t, stroke,
-            ev_t, ev_j, ev_code, ev_v, record, rec):
+            ev_t, ev_j, ev_code, ev_v, record, rec, ft_ok, lock_tol):
     """Steps of ``Integrator.run`` without returning to Python, while every event is a kink of a real
-    friction gear (continuous force: ``friction_real`` reversals and returns onto a curve, bottoming)
-    or the slack of a coupling whose gears are real friction gears (``slack_ok``) closing or opening.
+    friction gear (continuous force: ``friction_real`` reversals and returns onto a curve, bottoming),
+    the slack of a coupling whose gears are real friction gears (``slack_ok``) closing or opening, or,
+    when ``ft_ok`` (no body held or fixed, nothing frozen, every part that locks a theoretical gear of
+    its own), a theoretical gear's reversal (it locks), bottoming or release from solid. After a lock
+    the rigid links are rebuilt (:func:`relink`), the relative speeds across them removed
+    (:func:`project_speeds`) and the train evaluated there, as ``Integrator._settle_modes`` does; a
+    gear locking faster than ``lock_tol`` returns ``LOCK_SPEED`` (``h``: that stroke rate, the last
+    value: the connection). The unlocks are mode selections: handed over.
     Each step: Dormand-Prince step and error control, flip peaks, peak tracking; at an event: location,
     the reset (``buffers.friction_real.friction_real_reset``; the connection wrapper's side, the gear
     engaged from its initial state), one evaluation at the event.
@@ -573,6 +657,8 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                     kinks = False
                 elif gmap[q, 0] < 0:  # the connection wrapper's (slack) guard
                     kinks = kinks and slack_ok[q // 2]
+                elif ik[gmap[q, 0], 0] == FRICTION_THEORETICAL:  # its own resets but the unlocks
+                    kinks = kinks and ft_ok and z[gmap[q, 0], 0] != FT_LOCKED
                 elif ik[gmap[q, 0], 0] != FRICTION_REAL:  # not a friction_real gear evaluated directly
                     kinks = False
         if nc > 0 and not kinks:
@@ -635,7 +721,16 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
             track_peaks(te, oute[1], oute[2], track_side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke)
             if record:
                 _row(rec, te, ye, oute, n_ev)
+            for q in range(nc):  # a lock needs zero stroke rate (Integrator._check_lock_entry)
+                inst, col = gmap[cand[q], 0], gmap[cand[q], 1]
+                if fired[q] and inst >= 0 and ik[inst, 0] == FRICTION_THEORETICAL:
+                    j = _connection_of(cand[q], gmap, ik)
+                    locks = col == 0 and (z[inst, 0] == FT_LOADING or z[inst, 0] == FT_UNLOADING)
+                    if locks and abs(oute[3][j]) > lock_tol:
+                        return (LOCK_SPEED, te, ye, dy, oute, oute[3][j], n_ev, steps, rejected, n_eval, y1, K, err,
+                                out1, straddled, j)
             done = np.zeros(side.size, dtype=np.bool_)
+            relock = False
             for q in range(nc):
                 if not fired[q]:
                     continue
@@ -644,7 +739,11 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                 if done[j]:
                     continue  # one reset per connection per pass: the cascade check below sees the rest
                 done[j] = True
-                if inst >= 0:
+                if inst >= 0 and ik[inst, 0] == FRICTION_THEORETICAL:
+                    code = friction_theoretical_reset(z, inst, 0, col)
+                    relock = relock or code == FT_LOCK
+                    _delta(rec, n_ev, inst, z, NO_SIDE)
+                elif inst >= 0:
                     code = friction_real_reset(pf, inst, 0, z, 0, col, oute[8][inst], tx, ty)
                     _delta(rec, n_ev, inst, z, NO_SIDE)
                 elif side[j] == 0:  # the slack closes: that side's gear engages from its initial state
@@ -664,6 +763,14 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                     return (NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1,
                             straddled, p)
             t, y = te, ye.copy()
+            if relock:  # the rigid links anew, and the speeds across them made equal
+                rk, ri, cb, ok = relink(z, side, ik, P[8], P[9], P[14])
+                if not ok:
+                    return (NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1,
+                            straddled, p)
+                D = (D[0], D[1], D[2], D[3], D[4], D[5], rk, ri, cb, D[9], D[10], D[11], D[12], D[13], D[14], D[15],
+                     D[16])
+                project_speeds(y[n:2 * n], ri, cb, P[8], P[9], P[14])
             out = _evaluate(t, y, P, D, tmp)
             n_eval += 1
             g = out[7]

@@ -89,6 +89,9 @@ def test_the_compiled_loop_takes_the_same_steps(name):
     kinds = {e.kind for e in fast.events}
     if min_share > 0:
         assert {"reversal", "on_loading", "on_unloading"} <= kinds, kinds
+    if "lock" in kinds:  # theoretical gears: their locks applied in compiled code (relinked, speeds projected)
+        assert fast.counters["locks_in_compiled_loop"] > 0, fast.counters
+        assert slow.counters["locks_in_compiled_loop"] == 0
     if "brake_signal" in kinds:  # the signal's arrivals (nothing to apply) are stepped through in compiled code
         assert fast.counters["scheduled_passed_in_compiled_loop"] > 0, fast.counters
         assert slow.counters["scheduled_passed_in_compiled_loop"] == 0
@@ -119,3 +122,26 @@ def test_v2_through_the_compiled_loop(kL, kU):
     assert result.energy["dissipated_J"] == pytest.approx((1 - kU / kL) * mu * v**2 / 2, rel=1e-3)
     assert abs(result.energy["balance_error_J"]) < 1e-6 * result.energy["initial_kinetic_J"]
     assert {"reversal", "on_unloading"} <= {e.kind for e in result.events}
+
+
+def test_v1_theoretical_gear_locks_in_the_compiled_loop():
+    """V1 of docs/verification.md (a theoretical friction gear, two cars, no external force): peak
+    ``v sqrt(kL mu)``, rebound ``v sqrt(kU/kL)``, dissipated ``(1 - kU/kL) mu v^2 / 2``, with the lock at
+    the reversal applied by the compiled loop (``solver.relink``, ``project_speeds``); the unlock that
+    follows at once is the mode selection's, in Python."""
+    from tests.conftest import pair_doc
+
+    m1, m2, v = 80e3, 60e3, 2.0
+    kL, kU = 20e6, 5e6
+    gear = {"model": "friction_theoretical", "kL_N_per_m": kL, "kU_N_per_m": kU}
+    result = _run(pair_doc(gear, m1, m2, v, t_end=0.8), compiled_loop=True)
+    assert result.status == "complete", result.reason
+    assert result.counters["locks_in_compiled_loop"] == 1
+    mu = m1 * m2 / (m1 + m2)
+    assert result.stats[0].max_compression_N == pytest.approx(v * np.sqrt(kL * mu), rel=1e-3)
+    n = 2
+    vf = result.y[n : 2 * n]
+    assert vf[0] - vf[1] == pytest.approx(v * np.sqrt(kU / kL), rel=1e-3)
+    assert result.energy["dissipated_J"] == pytest.approx((1 - kU / kL) * mu * v**2 / 2, rel=1e-3)
+    assert abs(result.energy["balance_error_J"]) < 1e-6 * result.energy["initial_kinetic_J"]
+    assert [e.kind for e in result.events].count("lock") == 1

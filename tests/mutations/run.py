@@ -133,6 +133,15 @@ MUTATIONS = (
              "                    n_eval += flip_rows(raised, t, y, K, h, P, D, PD, tmp, rec, n_ev)\n            t, y, dy, out",
              "                    pass\n            t, y, dy, out"),
     ), ("tests/engine/test_compiled_loop_samples.py",)),
+    # a theoretical gear's lock applied by the compiled loop (consists/kernel/solver.py: relink, project_speeds)
+    Mutation("compiled_lock_speeds_not_projected", "after a lock in the compiled loop the relative speeds are kept", (
+        Edit("consists/kernel/solver.py", "                project_speeds(y[n:2 * n], ri, cb, P[8], P[9], P[14])\n",
+             ""),
+    ), ("tests/engine/test_compiled_loop.py",)),
+    Mutation("compiled_lock_not_relinked", "after a lock in the compiled loop the rigid links are the old ones", (
+        Edit("consists/kernel/solver.py", "                D = (D[0], D[1], D[2], D[3], D[4], D[5], rk, ri, cb,",
+             "                D = (D[0], D[1], D[2], D[3], D[4], D[5], D[6], D[7], D[8],"),
+    ), ("tests/engine/test_compiled_loop.py",)),
     Mutation("kink_clamp_dropped", "a real friction gear in transition no longer clamped at the loading curve", (
         Edit("buffers/friction_real.py", "fq = max(fu, min(fl + ks * beyond, ln))", "fq = max(fu, ln)"),
     ), ("tests/engine/test_kinks_inside_steps.py", "tests/buffers/test_friction_real.py")),
