@@ -96,10 +96,7 @@ class CompiledSystem:
         self.buff_inst, self.draft_inst = side_instances(conns)
         # connections whose every gear is a real friction gear evaluated directly (not a part of a tree)
         ik = P[4]
-        direct = np.ones(system.m, dtype=bool)
-        for inst in (self.buff_inst, self.draft_inst):
-            direct &= (inst < 0) | (ik[np.maximum(inst, 0), 0] == FRICTION_REAL)
-        self._real_gears = direct
+        self._real_gears, self._ft_gears = (self._direct(kind) for kind in (FRICTION_REAL, FRICTION_THEORETICAL))
         # every part that can lock is a theoretical friction gear evaluated directly (no tree): the compiled
         # loop may lock it itself (solver.relink)
         lockable = {id(g) for g in self._lockable}
@@ -113,6 +110,15 @@ class CompiledSystem:
         self._ev = (np.zeros(cap), np.zeros(cap, dtype=np.int64), np.zeros(cap, dtype=np.int64), np.zeros((cap, 3)))
         self._rec = {}  # the recorder's rows of one advance call, by whether a recorder listens (solver._row)
         self._deltas = (np.zeros(cap, dtype=np.int64), np.zeros((cap, width)), np.zeros(cap, dtype=np.int64))
+
+    def _direct(self, kind: int) -> np.ndarray:
+        """The connections whose every gear is of family ``kind`` (its kind code), evaluated directly (not a
+        part of a tree)."""
+        ik = self.P[4]
+        direct = np.ones(self.sys.m, dtype=bool)
+        for inst in (self.buff_inst, self.draft_inst):
+            direct &= (inst < 0) | (ik[np.maximum(inst, 0), 0] == kind)
+        return direct
 
     def sync(self) -> None:
         """Copy the mode states (changed by the reference resets) into the kernel's arrays."""
@@ -257,15 +263,16 @@ class CompiledSystem:
         rec = self._rows(sample is not None)
         rec[7][0] = 0
         conns = self.sys.conns
-        # the slack events advance may apply itself: a coupling (not faces that have not coupled yet) whose
-        # gears are real friction gears
-        slack_ok = self._real_gears & (self._in_consist | conns.coupled)
-        passes = np.asarray(passes, dtype=float)
-        pass_owner = np.asarray(pass_owner, dtype=np.int64)
         # the locks it may apply itself: none while a body is held or fixed or a force frozen (the rigid links
         # would then need a spanning forest, consists.constraints.spanning_links)
         s = self.sys
         ft_ok = self._locks_direct and not (self._held.any() or self.stuck.any() or s.fixed.any() or s.frozen)
+        # the slack events advance may apply itself: a coupling (not faces that have not coupled yet) whose
+        # gears are real friction gears, or theoretical ones where it may lock them
+        gears = (self._real_gears | self._ft_gears) if ft_ok else self._real_gears
+        slack_ok = gears & (self._in_consist | conns.coupled)
+        passes = np.asarray(passes, dtype=float)
+        pass_owner = np.asarray(pass_owner, dtype=np.int64)
         r = advance(t, y, dy, aux.kernel_out, h, t_stop, t_end, passes, pass_owner, opt.max_step_s, max_steps,
                     err_scale, opt.rtol,
                     opt.event_tol_s, opt.refine_peaks, kinks_whole, self.gmap, slack_ok, self.buff_inst, self.draft_inst,

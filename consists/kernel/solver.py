@@ -749,10 +749,16 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                 elif side[j] == 0:  # the slack closes: that side's gear engages from its initial state
                     side[j] = 1 if col == 0 else -1
                     engaged = buff_inst[j] if col == 0 else draft_inst[j]
-                    friction_real_engage(pf, engaged, 0, z, 0)
+                    if ik[engaged, 0] == FRICTION_THEORETICAL:
+                        z[engaged, 0] = FT_LOADING  # (Element.engage: its initial state)
+                    else:
+                        friction_real_engage(pf, engaged, 0, z, 0)
                     code = SLACK_CLOSED_BUFF if col == 0 else SLACK_CLOSED_DRAFT
                     _delta(rec, n_ev, engaged, z, side[j])
                 else:
+                    was = buff_inst[j] if side[j] > 0 else draft_inst[j]
+                    # a locked gear going slack leaves the rigid links (a locked stroke should not open its slack)
+                    relock = relock or (was >= 0 and ik[was, 0] == FRICTION_THEORETICAL and z[was, 0] == FT_LOCKED)
                     side[j] = 0
                     code = SLACK_OPENED
                     _delta(rec, n_ev, -1, z, 0)
