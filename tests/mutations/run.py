@@ -138,9 +138,11 @@ MUTATIONS = (
         Edit("consists/kernel/solver.py", "                project_speeds(y[n:2 * n], ri, cb, P[8], P[9], P[14])\n",
              ""),
     ), ("tests/engine/test_compiled_loop.py",)),
-    Mutation("compiled_lock_not_relinked", "after a lock in the compiled loop the rigid links are the old ones", (
-        Edit("consists/kernel/solver.py", "                D = (D[0], D[1], D[2], D[3], D[4], D[5], rk, ri, cb,",
-             "                D = (D[0], D[1], D[2], D[3], D[4], D[5], D[6], D[7], D[8],"),
+    # (keeping the old rigid links after a lock survives: the evaluation then gives the new locked gear no force,
+    # its unlock guard is positive, and the Python settle that this cascade hands over to relinks and corrects it)
+    Mutation("compiled_lock_rows_reversed", "after a lock in the compiled loop the rigid links are not in chain order", (
+        Edit("consists/kernel/solver.py", '    ri = conns[np.argsort(key, kind="mergesort")]',
+             "    ri = conns[::-1].copy()"),
     ), ("tests/engine/test_compiled_loop.py",)),
     Mutation("kink_clamp_dropped", "a real friction gear in transition no longer clamped at the loading curve", (
         Edit("buffers/friction_real.py", "fq = max(fu, min(fl + ks * beyond, ln))", "fq = max(fu, ln)"),
