@@ -50,45 +50,70 @@ def chain_rows(front: np.ndarray, rear: np.ndarray, conns: np.ndarray, bodies: n
     return kind[order], idx[order]
 
 
+@njit(cache=True)
+def link_band(kind, idx, front, rear, minv):
+    """``T_R`` of the rows ``(kind, idx)`` as (row, body, sign) triplets (a connection's row: -1 at its
+    front body, then +1 at its rear body; a ground link: +1 at its body) and ``A = T_R M^-1 T_R^T`` in
+    lower band storage: ``A[q, r] = sum_b minv_b s_qb s_rb`` over the bodies the two rows share (each cell
+    a sum of at most two exact terms, so the order of the sums does not matter). Written once, compiled:
+    :class:`Links` and the compiled loop's relinking after a lock (``consists.kernel.solver.relink``)."""
+    nr = kind.size
+    nc = 0
+    for r in range(nr):
+        if kind[r] == CONN:
+            nc += 1
+    ne = nr + nc
+    rows = np.empty(ne, dtype=np.int64)
+    bod = np.empty(ne, dtype=np.int64)
+    sgn = np.empty(ne)
+    e = nr
+    for r in range(nr):
+        rows[r] = r
+        if kind[r] == CONN:
+            bod[r], sgn[r] = front[idx[r]], -1.0
+            rows[e], bod[e], sgn[e] = r, rear[idx[r]], 1.0
+            e += 1
+        else:
+            bod[r], sgn[r] = idx[r], 1.0
+    # the entries of each body (counting sort), then every pair of rows sharing one
+    n = minv.size
+    start = np.zeros(n + 1, dtype=np.int64)
+    for q in range(ne):
+        start[bod[q] + 1] += 1
+    for b in range(n):
+        start[b + 1] += start[b]
+    fill = start[:-1].copy()
+    ent = np.empty(ne, dtype=np.int64)
+    for q in range(ne):
+        ent[fill[bod[q]]] = q
+        fill[bod[q]] += 1
+    bw = 0
+    for b in range(n):
+        for a in range(start[b], start[b + 1]):
+            for c in range(a + 1, start[b + 1]):
+                bw = max(bw, abs(rows[ent[c]] - rows[ent[a]]))
+    ab = np.zeros((bw + 1, nr))
+    for b in range(n):
+        for a in range(start[b], start[b + 1]):
+            qa = ent[a]
+            ab[0, rows[qa]] += minv[b] * sgn[qa] * sgn[qa]
+            for c in range(a + 1, start[b + 1]):
+                qc = ent[c]
+                hi, lo = max(rows[qa], rows[qc]), min(rows[qa], rows[qc])
+                ab[hi - lo, lo] += minv[b] * sgn[qc] * sgn[qa]
+    return rows, bod, sgn, ab
+
+
 class Links:
     """Rows of rigid links in chain order: ``T_R`` as (row, body, sign) triplets, and
     ``A = T_R M^-1 T_R^T`` in lower band storage (``ab[k, j] = A[j + k, j]``)."""
 
     def __init__(self, kind, idx, front, rear, minv, n):
         self.kind, self.idx, self.n = kind, idx, n
-        nr = self.nr = kind.size
-        c = kind == CONN
-        if not c.any():  # ground links only (bodies held by their brakes): one row per body
-            self.rows, self.bod, self.sgn = np.arange(nr), np.asarray(idx, dtype=np.int64), np.ones(nr)
-            if np.unique(self.bod).size == nr:
-                self.bw = 0
-                self.ab = minv[self.bod][None, :].astype(float)
-                return
-        ic = np.where(c, idx, 0)
-        fr = front[ic] if front.size else np.zeros(nr, dtype=np.int64)  # a single car has no connection
-        re = rear[ic] if rear.size else np.zeros(nr, dtype=np.int64)
-        b0 = np.where(c, fr, idx)
-        b1 = np.where(c, re, -1)
-        rows = np.concatenate([np.arange(nr), np.arange(nr)[c]])
-        self.rows = rows
-        self.bod = np.concatenate([b0, b1[c]]).astype(np.int64)
-        self.sgn = np.concatenate([np.where(c, -1.0, 1.0), np.ones(int(c.sum()))])
-        # pairs of rows sharing a body: A[q, r] += minv_b s_qb s_rb
-        order = np.lexsort((self.rows, self.bod))
-        rb, bb, sb = self.rows[order], self.bod[order], self.sgn[order]
-        pi, pj, pv = [rb], [rb], [minv[bb] * sb * sb]
-        for o in range(1, 8):  # a body touched by up to 8 links (a chain: 3)
-            same = bb[o:] == bb[:-o] if bb.size > o else np.zeros(0, dtype=bool)
-            if not same.any():
-                break
-            q, r = rb[o:][same], rb[:-o][same]
-            pi.append(np.maximum(q, r))
-            pj.append(np.minimum(q, r))
-            pv.append(minv[bb[o:][same]] * sb[o:][same] * sb[:-o][same])
-        I, J, V = np.concatenate(pi), np.concatenate(pj), np.concatenate(pv)
-        self.bw = int(np.max(I - J)) if I.size else 0
-        self.ab = np.zeros((self.bw + 1, nr))
-        np.add.at(self.ab, (I - J, J), V)
+        self.nr = kind.size
+        self.rows, self.bod, self.sgn, self.ab = link_band(np.asarray(kind, dtype=np.int64),
+                                                           np.asarray(idx, dtype=np.int64), front, rear, minv)
+        self.bw = self.ab.shape[0] - 1
 
     def apply(self, x: np.ndarray) -> np.ndarray:
         """``T_R x`` for a vector over bodies."""

@@ -15,7 +15,7 @@ from drawbar.buffers.friction_real import FRICTION_REAL, friction_real_engage, f
 from drawbar.buffers.friction_theoretical import FRICTION_THEORETICAL, LOCK as FT_LOCK, LOCKED as FT_LOCKED
 from drawbar.buffers.friction_theoretical import LOADING as FT_LOADING, UNLOADING as FT_UNLOADING
 from drawbar.buffers.friction_theoretical import friction_theoretical_reset
-from drawbar.consists.constraints import band_cholesky, band_solve
+from drawbar.consists.constraints import band_cholesky, band_solve, link_band
 
 from .rhs import connection_force, evaluate_into, guard_values, outputs, scratch
 
@@ -496,8 +496,8 @@ def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_
 def relink(z, side, ik, front, rear, minv):
     """The rigid links after a theoretical gear locked in the compiled loop: the locked connections in
     chain order, the band of ``A = T_R M^-1 T_R^T`` and its factor, as ``TrainSystem._rigid_solver``
-    builds them with ``consists.constraints.chain_rows``, ``Links`` and ``band_cholesky`` when no body is
-    held or fixed (the only case the loop takes). Returns ``(kinds, indices, factor, ok)``."""
+    builds them with ``consists.constraints.chain_rows``, ``Links`` (``link_band``) and ``band_cholesky``
+    when no body is held or fixed (the only case the loop takes). Returns ``(kinds, indices, factor, ok)``."""
     m = side.size
     rigid = np.zeros(m, dtype=np.bool_)
     for i in range(ik.shape[0]):
@@ -511,37 +511,13 @@ def relink(z, side, ik, front, rear, minv):
     for r in range(nr):
         key[r] = 2 * min(front[conns[r]], rear[conns[r]]) + 1
     ri = conns[np.argsort(key, kind="mergesort")]  # chain_rows: along the train, stable
-    n = minv.size
-    # the rows touching each body, in row order, with their signs (-1 the front body, +1 the rear)
-    cnt = np.zeros(n + 1, dtype=np.int64)
-    for r in range(nr):
-        cnt[front[ri[r]] + 1] += 1
-        cnt[rear[ri[r]] + 1] += 1
-    start = np.cumsum(cnt)
-    fill = start[:-1].copy()
-    rows = np.empty(2 * nr, dtype=np.int64)
-    sgn = np.empty(2 * nr)
-    for r in range(nr):
-        for b, sb in ((front[ri[r]], -1.0), (rear[ri[r]], 1.0)):
-            rows[fill[b]], sgn[fill[b]] = r, sb
-            fill[b] += 1
-    bw = 0
-    for b in range(n):
-        for a in range(start[b], start[b + 1]):
-            for c in range(a + 1, start[b + 1]):
-                bw = max(bw, abs(rows[c] - rows[a]))
-    ab = np.zeros((bw + 1, nr))
-    for b in range(n):
-        for a in range(start[b], start[b + 1]):
-            ab[0, rows[a]] += minv[b] * sgn[a] * sgn[a]
-            for c in range(a + 1, start[b + 1]):
-                q, r = max(rows[a], rows[c]), min(rows[a], rows[c])
-                ab[q - r, r] += minv[b] * sgn[c] * sgn[a]
+    rk = np.zeros(nr, dtype=np.int64)
+    ab = link_band(rk, ri, front, rear, minv)[3]
     for r in range(nr):
         if ab[0, r] <= 0.0:
-            return np.zeros(nr, dtype=np.int64), ri, ab, False
+            return rk, ri, ab, False
     cb, ok = band_cholesky(ab)
-    return np.zeros(nr, dtype=np.int64), ri, cb, ok
+    return rk, ri, cb, ok
 
 
 @njit(cache=True)

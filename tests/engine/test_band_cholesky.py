@@ -40,3 +40,30 @@ def test_not_positive_definite_is_reported():
     ab = np.array([[1.0, -1.0, 1.0]])
     _, ok = band_cholesky(ab)
     assert not ok
+
+
+def test_link_band_is_the_dense_product():
+    """``link_band``'s band of ``A = T_R M^-1 T_R^T`` against the dense product, for a chain with locked
+    connections and bodies held to the ground, rows in chain order (``chain_rows``)."""
+    from drawbar.consists.constraints import CONN, chain_rows, link_band
+
+    n = 9
+    front, rear = np.arange(n - 1), np.arange(1, n)
+    minv = 1.0 / np.linspace(40e3, 90e3, n)
+    conns, bodies = np.array([0, 1, 2, 5, 6]), np.array([2, 4, 8])
+    kind, idx = chain_rows(front, rear, conns, bodies)
+    rows, bod, sgn, ab = link_band(kind, idx, front, rear, minv)
+    T = np.zeros((kind.size, n))
+    for r, (k, i) in enumerate(zip(kind, idx)):
+        if k == CONN:
+            T[r, front[i]], T[r, rear[i]] = -1.0, 1.0
+        else:
+            T[r, i] = 1.0
+    A = T @ np.diag(minv) @ T.T
+    bw = ab.shape[0] - 1
+    assert bw == max(abs(q - r) for q in range(kind.size) for r in range(kind.size) if A[q, r] != 0)
+    for k in range(bw + 1):
+        np.testing.assert_array_equal(ab[k, : kind.size - k], np.diagonal(A, -k))
+    dense = np.zeros_like(T)
+    np.add.at(dense, (rows, bod), sgn)
+    np.testing.assert_array_equal(dense, T)

@@ -97,6 +97,17 @@ def test_the_compiled_loop_takes_the_same_steps(name):
         assert slow.counters["scheduled_passed_in_compiled_loop"] == 0
 
 
+def _pair_closed_forms(result, m1, m2, v, kL, kU):
+    """V1's closed forms of a two-car impact on a theoretical characteristic (docs/verification.md), 0.1 %:
+    peak ``v sqrt(kL mu)``, rebound ``v sqrt(kU/kL)``, dissipated ``(1 - kU/kL) mu v^2 / 2``."""
+    mu = m1 * m2 / (m1 + m2)
+    assert result.stats[0].max_compression_N == pytest.approx(v * np.sqrt(kL * mu), rel=1e-3)
+    vf = result.y[2:4]
+    assert vf[0] - vf[1] == pytest.approx(v * np.sqrt(kU / kL), rel=1e-3)
+    assert result.energy["dissipated_J"] == pytest.approx((1 - kU / kL) * mu * v**2 / 2, rel=1e-3)
+    assert abs(result.energy["balance_error_J"]) < 1e-6 * result.energy["initial_kinetic_J"]
+
+
 @pytest.mark.parametrize("kL,kU", [(20e6, 5e6), (25.7e6, 2.85e6)])
 def test_v2_through_the_compiled_loop(kL, kU):
     """V2 of docs/verification.md, run by the compiled loop itself (no recorder): a real-characteristic
@@ -114,13 +125,7 @@ def test_v2_through_the_compiled_loop(kL, kU):
     result = _run(pair_doc(gear, m1, m2, v, t_end=0.8), compiled_loop=True)
     assert result.status == "complete", result.reason
     assert result.counters["compiled_loop_steps"] >= 0.5 * result.counters["steps"]
-    mu = m1 * m2 / (m1 + m2)
-    assert result.stats[0].max_compression_N == pytest.approx(v * np.sqrt(kL * mu), rel=1e-3)
-    n = 2
-    vf = result.y[n : 2 * n]
-    assert vf[0] - vf[1] == pytest.approx(v * np.sqrt(kU / kL), rel=1e-3)
-    assert result.energy["dissipated_J"] == pytest.approx((1 - kU / kL) * mu * v**2 / 2, rel=1e-3)
-    assert abs(result.energy["balance_error_J"]) < 1e-6 * result.energy["initial_kinetic_J"]
+    _pair_closed_forms(result, m1, m2, v, kL, kU)
     assert {"reversal", "on_unloading"} <= {e.kind for e in result.events}
 
 
@@ -137,11 +142,5 @@ def test_v1_theoretical_gear_locks_in_the_compiled_loop():
     result = _run(pair_doc(gear, m1, m2, v, t_end=0.8), compiled_loop=True)
     assert result.status == "complete", result.reason
     assert result.counters["locks_in_compiled_loop"] == 1
-    mu = m1 * m2 / (m1 + m2)
-    assert result.stats[0].max_compression_N == pytest.approx(v * np.sqrt(kL * mu), rel=1e-3)
-    n = 2
-    vf = result.y[n : 2 * n]
-    assert vf[0] - vf[1] == pytest.approx(v * np.sqrt(kU / kL), rel=1e-3)
-    assert result.energy["dissipated_J"] == pytest.approx((1 - kU / kL) * mu * v**2 / 2, rel=1e-3)
-    assert abs(result.energy["balance_error_J"]) < 1e-6 * result.energy["initial_kinetic_J"]
+    _pair_closed_forms(result, m1, m2, v, kL, kU)
     assert [e.kind for e in result.events].count("lock") == 1
