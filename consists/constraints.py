@@ -104,6 +104,23 @@ def link_band(kind, idx, front, rear, minv):
     return rows, bod, sgn, ab
 
 
+@njit(cache=True)
+def project_speeds(v, rows, bod, sgn, cb, minv):
+    """Remove the relative speed across rigid links (``T_R`` as the triplets of :func:`link_band`, the
+    factor ``cb`` of :func:`band_cholesky`), momentum-conserving, in place: ``v -= M^-1 T_R^T A^-1 T_R v``.
+    Written once, compiled: ``TrainSystem.project_velocities`` and the compiled loop after a lock."""
+    nr = cb.shape[1]
+    lam = np.zeros(nr)
+    for e in range(rows.size):
+        lam[rows[e]] += sgn[e] * v[bod[e]]
+    band_solve(cb, lam)
+    out = np.zeros(v.size)
+    for e in range(rows.size):
+        out[bod[e]] += sgn[e] * lam[rows[e]]
+    for i in range(v.size):
+        v[i] -= minv[i] * out[i]
+
+
 class Links:
     """Rows of rigid links in chain order: ``T_R`` as (row, body, sign) triplets, and
     ``A = T_R M^-1 T_R^T`` in lower band storage (``ab[k, j] = A[j + k, j]``)."""

@@ -18,7 +18,8 @@ import scipy.linalg as sla
 
 from drawbar.buffers.connection import ConnectionSet, ConnectionSpec
 
-from .constraints import BODY, CONN, Links, RigidSolve, chain_rows, select_modes, select_modes_diagonal, spanning_links
+from .constraints import (BODY, CONN, Links, RigidSolve, chain_rows, project_speeds, select_modes,
+                          select_modes_diagonal, spanning_links)
 
 
 class ExternalForce:
@@ -486,9 +487,8 @@ class TrainSystem:
         if not (aux.rigid.any() or aux.stuck.any()):
             return
         rs = self._rigid_solver(aux.rigid, aux.stuck)
-        v = y[self.n : 2 * self.n]
-        imp = rs.solve(rs.apply(v))
-        v -= self.minv * rs.apply_T(imp)
+        if rs.nr:
+            project_speeds(y[self.n : 2 * self.n], rs.rows, rs.bod, rs.sgn, rs.cb, self.minv)
 
     # --- energy -------------------------------------------------------------------------------
     def kinetic(self, v: np.ndarray) -> float:

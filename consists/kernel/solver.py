@@ -15,7 +15,7 @@ from drawbar.buffers.friction_real import FRICTION_REAL, friction_real_engage, f
 from drawbar.buffers.friction_theoretical import FRICTION_THEORETICAL, LOCK as FT_LOCK, LOCKED as FT_LOCKED
 from drawbar.buffers.friction_theoretical import LOADING as FT_LOADING, UNLOADING as FT_UNLOADING
 from drawbar.buffers.friction_theoretical import friction_theoretical_reset
-from drawbar.consists.constraints import band_cholesky, band_solve, link_band
+from drawbar.consists.constraints import band_cholesky, link_band, project_speeds
 
 from .rhs import connection_force, evaluate_into, guard_values, outputs, scratch
 
@@ -497,7 +497,8 @@ def relink(z, side, ik, front, rear, minv):
     """The rigid links after a theoretical gear locked in the compiled loop: the locked connections in
     chain order, the band of ``A = T_R M^-1 T_R^T`` and its factor, as ``TrainSystem._rigid_solver``
     builds them with ``consists.constraints.chain_rows``, ``Links`` (``link_band``) and ``band_cholesky``
-    when no body is held or fixed (the only case the loop takes). Returns ``(kinds, indices, factor, ok)``."""
+    when no body is held or fixed (the only case the loop takes). Returns ``(kinds, indices, factor, rows,
+    bodies, signs, ok)``: the last three are ``T_R``'s triplets (``link_band``)."""
     m = side.size
     rigid = np.zeros(m, dtype=np.bool_)
     for i in range(ik.shape[0]):
@@ -512,33 +513,12 @@ def relink(z, side, ik, front, rear, minv):
         key[r] = 2 * min(front[conns[r]], rear[conns[r]]) + 1
     ri = conns[np.argsort(key, kind="mergesort")]  # chain_rows: along the train, stable
     rk = np.zeros(nr, dtype=np.int64)
-    ab = link_band(rk, ri, front, rear, minv)[3]
+    rows, bod, sgn, ab = link_band(rk, ri, front, rear, minv)
     for r in range(nr):
         if ab[0, r] <= 0.0:
-            return rk, ri, ab, False
+            return rk, ri, ab, rows, bod, sgn, False
     cb, ok = band_cholesky(ab)
-    return rk, ri, cb, ok
-
-
-@njit(cache=True)
-def project_speeds(v, ri, cb, front, rear, minv):
-    """Remove the relative speed across the locked connections ``ri`` (factor ``cb``), momentum-conserving:
-    ``TrainSystem.project_velocities`` with ``Links.apply``, ``solve`` and ``apply_T``, their sums in the
-    same order."""
-    nr = ri.size
-    lam = np.zeros(nr)
-    for q in range(nr):
-        lam[q] += -1.0 * v[front[ri[q]]]
-    for q in range(nr):
-        lam[q] += 1.0 * v[rear[ri[q]]]
-    band_solve(cb, lam)
-    out = np.zeros(v.size)
-    for q in range(nr):
-        out[front[ri[q]]] += -1.0 * lam[q]
-    for q in range(nr):
-        out[rear[ri[q]]] += 1.0 * lam[q]
-    for i in range(v.size):
-        v[i] -= minv[i] * out[i]
+    return rk, ri, cb, rows, bod, sgn, ok
 
 
 @njit(cache=True, error_model="numpy")
@@ -552,7 +532,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
     when ``ft_ok`` (no body held or fixed, nothing frozen, every part that locks a theoretical gear of
     its own), a theoretical gear's reversal (it locks), bottoming or release from solid. After a lock
     the rigid links are rebuilt (:func:`relink`), the relative speeds across them removed
-    (:func:`project_speeds`) and the train evaluated there, as ``Integrator._settle_modes`` does; a
+    (``consists.constraints.project_speeds``) and the train evaluated there, as ``Integrator._settle_modes`` does; a
     gear locking faster than ``lock_tol`` returns ``LOCK_SPEED`` (``h``: that stroke rate, the last
     value: the connection). The unlocks are mode selections: handed over.
     Each step: Dormand-Prince step and error control, flip peaks, peak tracking; at an event: location,
@@ -746,13 +726,13 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                             straddled, p)
             t, y = te, ye.copy()
             if relock:  # the rigid links anew, and the speeds across them made equal
-                rk, ri, cb, ok = relink(z, side, ik, P[8], P[9], P[14])
+                rk, ri, cb, rows, bod, sgn, ok = relink(z, side, ik, P[8], P[9], P[14])
                 if not ok:
                     return (NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1,
                             straddled, p)
                 D = (D[0], D[1], D[2], D[3], D[4], D[5], rk, ri, cb, D[9], D[10], D[11], D[12], D[13], D[14], D[15],
                      D[16])
-                project_speeds(y[n:2 * n], ri, cb, P[8], P[9], P[14])
+                project_speeds(y[n:2 * n], rows, bod, sgn, cb, P[14])
             out = _evaluate(t, y, P, D, tmp)
             n_eval += 1
             g = out[7]
