@@ -252,7 +252,8 @@ class CompiledSystem:
     @_interruptible
     def advance(self, t, y, dy, aux, h, t_stop, t_end, opt, err_scale, peaks, kinks_whole=True, max_steps=2000,
                 passes=(), pass_owner=(), log=None, sample=None):
-        """Steps in compiled code while every event is a real friction gear's kink (``solver.advance``):
+        """Steps in compiled code while every event is one it applies itself (``solver.advance``: real friction
+        gears' kinks, theoretical gears' locks, the slack of couplings of such gears, passive scheduled times):
         ``(why, t, y, dy, aux, h, steps, rejected, evaluations, step, kinks kept inside steps, passes, locks)`` with
         ``step`` the ``(y1, K, err, aux1)`` of a step handed over to the caller (``why == HANDOVER``), else
         None. Its events go to ``log`` (one call each, in order); with ``sample`` (a recorder listens), the
