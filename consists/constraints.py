@@ -40,13 +40,21 @@ from drawbar.buffers.jit import njit
 CONN, BODY = 0, 1
 
 
-def chain_rows(front: np.ndarray, rear: np.ndarray, conns: np.ndarray, bodies: np.ndarray):
+@njit(cache=True)
+def chain_rows(front, rear, conns, bodies):
     """Rows of the links ``conns`` (connection indices) and ``bodies`` (held bodies), ordered along the
-    train: ``(kind, index)`` arrays, ``kind`` CONN or BODY."""
-    key = np.concatenate([2 * np.minimum(front[conns], rear[conns]) + 1, 2 * bodies]).astype(float)
-    kind = np.concatenate([np.full(conns.size, CONN), np.full(bodies.size, BODY)]).astype(np.int64)
-    idx = np.concatenate([conns, bodies]).astype(np.int64)
-    order = np.lexsort((kind, key))
+    train (a connection between ``i`` and ``i + 1`` at key ``2i + 1``, body ``i``'s ground link at ``2i``;
+    equal keys in the order given): ``(kind, index)`` arrays, ``kind`` CONN or BODY. Compiled: the rigid
+    solve and the compiled loop's relinking after a lock order them alike."""
+    nc, nb = conns.size, bodies.size
+    key = np.empty(nc + nb)
+    kind = np.empty(nc + nb, dtype=np.int64)
+    idx = np.empty(nc + nb, dtype=np.int64)
+    for r in range(nc):
+        key[r], kind[r], idx[r] = 2 * min(front[conns[r]], rear[conns[r]]) + 1, CONN, conns[r]
+    for r in range(nb):
+        key[nc + r], kind[nc + r], idx[nc + r] = 2 * bodies[r], BODY, bodies[r]
+    order = np.argsort(2.0 * key + kind, kind="mergesort")  # by key, then kind, stable
     return kind[order], idx[order]
 
 

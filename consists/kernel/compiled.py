@@ -3,7 +3,6 @@
 kernel's arrays after every reset (``sync``)."""
 from __future__ import annotations
 
-import bisect
 import functools
 
 import numpy as np
@@ -81,6 +80,9 @@ class CompiledSystem:
         self.traction, self.dynamic_brake = kinds.get("Traction"), kinds.get("DynamicBrake")
         # the dynamic arrays, refilled in place at every sync
         self._zs = [(a, b, conns.groups[k]) for k, (a, b) in self.ranges.items()]
+        self._family_of = np.zeros(start, dtype=np.int64)  # each instance's entry in _zs
+        for f, (a, b, _) in enumerate(self._zs):
+            self._family_of[a:b] = f
         # the families with a rigid mode (theoretical friction gears, trees with parts that lock)
         self._lockable = [g for g in conns.groups.values() if g.elem.can_lock().any()]
         self._side = np.zeros(system.m, dtype=np.int64)
@@ -225,8 +227,6 @@ class CompiledSystem:
         set before it is logged (so a sample's modes and energies are those at its instant)."""
         conns = self.sys.conns
         inst, zr, side_after = rec[8], rec[9], rec[10]
-        rows = {a: (a, b, g) for a, b, g in self._zs}
-        starts = sorted(rows)
         k = 0
 
         def upto(n_ev):
@@ -235,7 +235,7 @@ class CompiledSystem:
                 q, e = events[k]
                 i = int(inst[q])
                 if i >= 0:
-                    a, b, g = rows[starts[bisect.bisect_right(starts, i) - 1]]
+                    a, _, g = self._zs[self._family_of[i]]
                     g.z[i - a] = zr[q, : g.z.shape[1]]
                 if side_after[q] != NO_SIDE:
                     conns.side[int(self._ev[1][q])] = side_after[q]

@@ -15,7 +15,7 @@ from drawbar.buffers.friction_real import FRICTION_REAL, friction_real_engage, f
 from drawbar.buffers.friction_theoretical import FRICTION_THEORETICAL, LOCK as FT_LOCK, LOCKED as FT_LOCKED
 from drawbar.buffers.friction_theoretical import LOADING as FT_LOADING, UNLOADING as FT_UNLOADING
 from drawbar.buffers.friction_theoretical import friction_theoretical_reset
-from drawbar.consists.constraints import band_cholesky, link_band, project_speeds
+from drawbar.consists.constraints import band_cholesky, chain_rows, link_band, project_speeds
 
 from .rhs import connection_force, evaluate_into, guard_values, outputs, scratch
 
@@ -506,18 +506,9 @@ def relink(z, side, ik, front, rear, minv):
             j, role = ik[i, 1], ik[i, 2]
             if side[j] != 0 and (role == 0 or role == side[j]):
                 rigid[j] = True
-    conns = np.flatnonzero(rigid)
-    nr = conns.size
-    key = np.empty(nr)
-    for r in range(nr):
-        key[r] = 2 * min(front[conns[r]], rear[conns[r]]) + 1
-    ri = conns[np.argsort(key, kind="mergesort")]  # chain_rows: along the train, stable
-    rk = np.zeros(nr, dtype=np.int64)
+    rk, ri = chain_rows(front, rear, np.flatnonzero(rigid), np.zeros(0, dtype=np.int64))
     rows, bod, sgn, ab = link_band(rk, ri, front, rear, minv)
-    for r in range(nr):
-        if ab[0, r] <= 0.0:
-            return rk, ri, ab, rows, bod, sgn, False
-    cb, ok = band_cholesky(ab)
+    cb, ok = band_cholesky(ab)  # (not ok where a locked connection joins two fixed bodies)
     return rk, ri, cb, rows, bod, sgn, ok
 
 

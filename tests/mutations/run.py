@@ -135,14 +135,14 @@ MUTATIONS = (
     ), ("tests/engine/test_compiled_loop_samples.py",)),
     # a theoretical gear's lock applied by the compiled loop (consists/kernel/solver.py: relink, project_speeds)
     Mutation("compiled_lock_speeds_not_projected", "after a lock in the compiled loop the relative speeds are kept", (
-        Edit("consists/kernel/solver.py", "                project_speeds(y[n:2 * n], ri, cb, P[8], P[9], P[14])\n",
+        Edit("consists/kernel/solver.py", "                project_speeds(y[n:2 * n], rows, bod, sgn, cb, P[14])\n",
              ""),
     ), ("tests/engine/test_compiled_loop.py",)),
     # (keeping the old rigid links after a lock survives: the evaluation then gives the new locked gear no force,
     # its unlock guard is positive, and the Python settle that this cascade hands over to relinks and corrects it)
     Mutation("compiled_lock_rows_reversed", "after a lock in the compiled loop the rigid links are not in chain order", (
-        Edit("consists/kernel/solver.py", '    ri = conns[np.argsort(key, kind="mergesort")]',
-             "    ri = conns[::-1].copy()"),
+        Edit("consists/kernel/solver.py", "    rows, bod, sgn, ab = link_band(rk, ri, front, rear, minv)",
+             "    ri = ri[::-1].copy()\n    rows, bod, sgn, ab = link_band(rk, ri, front, rear, minv)"),
     ), ("tests/engine/test_compiled_loop.py",)),
     Mutation("kink_clamp_dropped", "a real friction gear in transition no longer clamped at the loading curve", (
         Edit("buffers/friction_real.py", "fq = max(fu, min(fl + ks * beyond, ln))", "fq = max(fu, ln)"),
