@@ -33,7 +33,10 @@ Adding a model is adding one file with a subclass to ``buffers/`` or ``crash/``:
 (``consists/registry.py``) finds it there by its ``model`` name. Its force and guards are written once,
 as a compiled function of one instance in that file, which the family's ``force`` and ``guards`` run over
 its instances (:class:`buffers.jit.KernelFamily`) and the compiled train kernel calls directly
-(docs/architecture.md, "One implementation of a model's force and guards").
+(docs/architecture.md, "One implementation of a model's force and guards"). Its reset (the mode machine)
+is a compiled function of one instance in that file too, returning an event code of the model's own
+``EVENT_KINDS``: the family's ``reset`` calls it, and so do the tree of the composites and the compiled
+loop (``buffers.tree.leaf_reset``, ``tree_reset``).
 """
 from __future__ import annotations
 
@@ -45,6 +48,8 @@ from typing import Annotated, ClassVar, Mapping, Sequence
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Strict, ValidationInfo
 from pydantic_core import core_schema
+
+from .jit import njit
 
 #: a number in a parameter schema: an int or a float, never a bool or a numeric string (no coercion)
 Num = Annotated[float, Strict()]
@@ -234,16 +239,28 @@ class Element(ABC):
 NEVER = -1.0  # a guard value for 'this event cannot happen in the current mode'
 
 
+SOLID_STOP_BOTTOMING, SOLID_STOP_RELEASED = 6, 7  # event codes of solid_stop_reset
+SOLID_STOP_EVENTS = {SOLID_STOP_BOTTOMING: "bottoming", SOLID_STOP_RELEASED: "solid_released"}
+
+
+@njit(cache=True, inline="always")
+def solid_stop_reset(z, i, zo):
+    """The bottoming guard of a two-mode model (0 working, 1 solid beyond the travel) fired: it goes solid,
+    or leaves the solid stop (edits ``z[i, zo]``); returns the event's code (:data:`SOLID_STOP_EVENTS`).
+    The families' ``reset`` and the compiled tree and loop (``buffers.tree.leaf_reset``) call it."""
+    if z[i, zo] == 1:
+        z[i, zo] = 0
+        return SOLID_STOP_RELEASED
+    z[i, zo] = 1
+    return SOLID_STOP_BOTTOMING
+
+
 class SolidStopModes:
     """Mixin for models with two modes, 0 (working) and 1 (solid beyond the travel): the reset of the
-    bottoming guard (the guard itself is the model's compiled function), and leaving the solid stop. Put
+    bottoming guard (:func:`solid_stop_reset`; the guard itself is the model's compiled function). Put
     it before ``Element`` in the bases."""
 
     n_guards = 1
 
     def reset(self, i, k, u, w, f, z):
-        if z[i, 0] == 1:
-            z[i, 0] = 0
-            return "solid_released"
-        z[i, 0] = 1
-        return "bottoming"
+        return SOLID_STOP_EVENTS[solid_stop_reset(z, int(i), 0)]

@@ -60,21 +60,10 @@ class Member:
     def _args(self, part, arrays):
         return arrays if self.whole else [a[part.idx] for a in arrays]
 
-    def _apply(self, i, z, fn):
-        part = self.parts[self.part_of[i]]
-        zz = self._z(z, part)
-        out = fn(part.elem, int(self.local[i]), zz)
-        z[part.idx, self._cols(part)] = zz
-        return out
-
     # --- state ------------------------------------------------------------------------------
     def initial_state(self, z):
         for part in self.parts:
             z[part.idx, self._cols(part)] = part.elem.initial_state()
-
-    def engage(self, i, z):
-        if self.present[i]:
-            self._apply(i, z, lambda e, loc, zz: e.engage(loc, zz))
 
     def rest_stroke(self, z):
         out = np.full(self.n, BIG)
@@ -111,9 +100,6 @@ class Member:
         for part in self.parts:
             out[part.idx] = part.elem.can_lock()
         return out
-
-    def reset(self, i, k, u, w, f, z) -> str:
-        return self._apply(i, z, lambda e, loc, zz: e.reset(loc, k, u, w, f, zz))
 
     def describe(self, u, z) -> list[list[dict]]:
         out: list[list[dict]] = [[] for _ in range(self.n)]

@@ -249,9 +249,13 @@ class ConnectionSet:
         fm = sgn[i] * S[j]
         kind = g.elem.reset(i, k, float(u[i]), float(w[i]), float(fm), g.z)
         if kind == "shear_off":
-            # the coupler is pushed back out of the load path: nothing left to pull, no coupling again
-            self.coupled[j], self.has_draft[j], self.coupling_max[j] = False, False, np.nan
+            self.sheared_off(j)
         return j, kind
+
+    def sheared_off(self, j: int) -> None:
+        """Connection ``j``'s coupler sheared off: pushed back out of the load path, nothing is left to pull
+        and it cannot couple again."""
+        self.coupled[j], self.has_draft[j], self.coupling_max[j] = False, False, np.nan
 
     # --- energy, modes, linearisation --------------------------------------------------------
     def stored(self, d, dd) -> np.ndarray:

@@ -37,6 +37,21 @@ def screw_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty):
     g[go] = pf[i, o + 3] - fe if z[i, zo] == OVERLOAD else fe - pf[i, o + 3]
 
 
+OVERLOAD_START, OVERLOAD_END = 8, 9  # event codes of screw_reset
+EVENT_KINDS = {OVERLOAD_START: "overload", OVERLOAD_END: "overload_end"}
+
+
+@njit(cache=True, inline="always")
+def screw_reset(z, i, zo):
+    """Its guard fired: the breaking load is reached (overload) or the force fell back below it (edits
+    ``z[i, zo]``); returns the event's code (:data:`EVENT_KINDS`)."""
+    if z[i, zo] == OVERLOAD:
+        z[i, zo] = ELASTIC
+        return OVERLOAD_END
+    z[i, zo] = OVERLOAD
+    return OVERLOAD_START
+
+
 @njit(cache=True)
 def _instances(u, w, f, z, pf, tx, ty):
     F = np.empty(u.size)
@@ -95,11 +110,7 @@ class ScrewCoupling(KernelFamily, Element):
     _instances = staticmethod(_instances)
 
     def reset(self, i, k, u, w, f, z):
-        if z[i, 0] == OVERLOAD:
-            z[i, 0] = ELASTIC
-            return "overload_end"
-        z[i, 0] = OVERLOAD
-        return "overload"
+        return EVENT_KINDS[screw_reset(z, int(i), 0)]
 
     def stored(self, u, z):
         return self.F.energy(np.maximum(u, 0.0))

@@ -21,9 +21,7 @@ from pydantic import Field, SerializeAsAny, ValidationInfo, field_validator, mod
 
 from .base import Element, ElementParams, check_level, family_of, parse_member
 from .composite import Member
-from .tree import SERIES, TreeFamily, series_members
-
-_CODE = 100  # composite mode code = mode_A * _CODE + mode_B
+from .tree import SERIES, SERIES_CODE, TreeFamily, series_members
 
 
 class SeriesParams(ElementParams):
@@ -82,25 +80,15 @@ class Series(TreeFamily, Element):
         self.B = Member([p.b for p in self.params], 3 + self.A.width)
         self.n_state = 3 + self.A.width + self.B.width  # code, frozen u_A, frozen u_B, members
         self.n_guards = self.A.n_guards + self.B.n_guards
-        self.mode_names = {ca * _CODE + cb: f"{na}+{nb}" for ca, na in self.A.mode_names().items()
+        self.mode_names = {ca * SERIES_CODE + cb: f"{na}+{nb}" for ca, na in self.A.mode_names().items()
                            for cb, nb in self.B.mode_names().items()}
 
     # --- state ------------------------------------------------------------------------------
-    def _code(self, z):
-        z[:, 0] = self.A.mode(z) * _CODE + self.B.mode(z)
-
     def initial_state(self):
         z = np.zeros((self.n, self.n_state))
         self.A.initial_state(z)
         self.B.initial_state(z)
-        self._code(z)
-        return z
-
-    def engage(self, i, z):
-        self.A.engage(i, z)
-        self.B.engage(i, z)
-        z[i, 1:3] = 0.0
-        self._code(z)
+        return self._with_codes(z)
 
     def block(self, i: int, tabs) -> list[float]:
         """Instance ``i`` as a tree (``buffers.tree``): per member ``(block offset, z offset, guard
@@ -116,20 +104,6 @@ class Series(TreeFamily, Element):
 
     def can_lock(self):
         return self.A.can_lock() & self.B.can_lock()  # rigid as a whole only when both members are
-
-    def reset(self, i, k, u, w, f, z):
-        uA, uB, wA, wB = (a[i] for a in self._strokes(np.full(self.n, u), np.full(self.n, w), z))
-        rA, rB = self.A.rigid(z)[i], self.B.rigid(z)[i]
-        if k < self.A.n_guards:
-            kind = self.A.reset(i, k, float(uA), float(wA), f, z)
-        else:
-            kind = self.B.reset(i, k - self.A.n_guards, float(uB), float(wB), f, z)
-        if self.A.rigid(z)[i] and not rA:
-            z[i, 1] = uA
-        if self.B.rigid(z)[i] and not rB:
-            z[i, 2] = uB
-        self._code(z)
-        return kind
 
     def stored(self, u, z):
         uA, uB, *_ = self._strokes(u, 0.0, z)

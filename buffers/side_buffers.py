@@ -64,18 +64,12 @@ class SideBuffers(TreeFamily, Element):
         self.one.initial_state(z)
         return z
 
-    def engage(self, i, z):
-        self.one.engage(i, z)
-
     def block(self, i: int, tabs) -> list[float]:
         """Instance ``i`` as a part of a tree (``buffers.tree``): ``n_parallel``, then one buffer's block."""
         return [float(SIDE_BUFFERS), self.n_parallel[i], *self.one.block(i, tabs)]
 
     def can_lock(self):
         return self.one.can_lock()
-
-    def reset(self, i, k, u, w, f, z):
-        return self.one.reset(i, k, u, w, f / self.n_parallel[i], z)
 
     def stored(self, u, z):
         return self.n_parallel * self.one.stored(u, z)

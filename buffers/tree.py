@@ -38,23 +38,28 @@ from __future__ import annotations
 
 import numpy as np
 
-from drawbar.crash.coupler_stack import COUPLER_STACK, stack_force, stack_guards, stack_rest
-from drawbar.crash.crumple_zone import CRUMPLE_ZONE, zone_force, zone_guards, zone_rest
-from drawbar.crash.deformation_tube import DEFORMATION_TUBE, tube_bounds, tube_force, tube_guards, tube_rest
+from drawbar.crash import coupler_stack, crumple_zone, deformation_tube, shear_off
+from drawbar.crash.coupler_stack import COUPLER_STACK, stack_engage, stack_force, stack_guards, stack_reset, stack_rest
+from drawbar.crash.crumple_zone import CRUMPLE_ZONE, zone_force, zone_guards, zone_reset, zone_rest
+from drawbar.crash.deformation_tube import DEFORMATION_TUBE, tube_bounds, tube_engage, tube_force, tube_guards
 from drawbar.crash.deformation_tube import RIGID as TUBE_RIGID
-from drawbar.crash.shear_off import SHEAR_OFF, shear_force, shear_guards, shear_rest
+from drawbar.crash.deformation_tube import tube_reset, tube_rest
+from drawbar.crash.shear_off import SHEAR_OFF, shear_force, shear_guards, shear_reset, shear_rest
 
-from .base import NEVER
+from . import friction_real as _friction_real
+from . import friction_theoretical as _friction_theoretical
+from . import screw_coupling as _screw_coupling
+from .base import NEVER, SOLID_STOP_EVENTS, solid_stop_reset
 from .composite import BIG
-from .friction_real import FRICTION_REAL, friction_real
-from .friction_theoretical import FRICTION_THEORETICAL, friction_theoretical
+from .friction_real import FRICTION_REAL, friction_real, friction_real_engage, friction_real_reset
+from .friction_theoretical import FRICTION_THEORETICAL, friction_theoretical, friction_theoretical_reset
 from .friction_theoretical import carried_guards as ft_guards
 from .friction_theoretical import LOCKED as FT_LOCKED
 from .friction_theoretical import bounds as ft_bounds
 from .hydraulic import HYDRAULIC, hydraulic_force, hydraulic_guards
 from .jit import KernelFamily, njit
 from .rubber import RUBBER, rubber_force, rubber_guards
-from .screw_coupling import SCREW_COUPLING, screw_force, screw_guards
+from .screw_coupling import SCREW_COUPLING, screw_force, screw_guards, screw_reset
 from .spring import SPRING, spring
 
 EMPTY, ANTICLIMBER, PARALLEL, SIDE_BUFFERS = 0, 12, 13, 14
@@ -66,6 +71,19 @@ SERIES_EPS = 1e-7  # the stroke step of the series members' stiffness (the split
 # snapped back and never applied (the cascade of two locked theoretical gears in series did not settle)
 SNAP_RTOL = 1e-10
 AC_OPEN, AC_CONTACT = 0, 1  # an anticlimber's modes (crash/anticlimber.py)
+SERIES_CODE = 100  # a series' mode code (for logs) = mode_A * SERIES_CODE + mode_B
+# the composites' own event codes (tree_reset)
+AC_CONTACT_EVENT, AC_SEPARATION_EVENT, FREE_MOTION = 61, 62, 63
+# every event code a tree's reset returns, with its event kind: the leaves' own and the composites'
+EVENT_KINDS = {}
+for _kinds in (_friction_real.EVENT_KINDS, SOLID_STOP_EVENTS, _screw_coupling.EVENT_KINDS,
+               _friction_theoretical.EVENT_KINDS, coupler_stack.EVENT_KINDS, crumple_zone.EVENT_KINDS,
+               deformation_tube.EVENT_KINDS, shear_off.EVENT_KINDS,
+               {AC_CONTACT_EVENT: "anticlimber_contact", AC_SEPARATION_EVENT: "anticlimber_separation",
+                FREE_MOTION: "free_motion"}):
+    assert not set(_kinds) & set(EVENT_KINDS), "two models share an event code"
+    EVENT_KINDS.update(_kinds)
+SHEAR_EVENTS = (coupler_stack.SHEAR_OFF, shear_off.SHEARED_OFF)  # a coupler leaves the load path
 # offsets and member numbers passed as typed integers, not literals: numba compiles a function once more
 # for every literal argument it is called with (a literal 0 and an int64 are two specialisations)
 ROOT = np.int64(0)  # the instance's own block and state start at column 0
@@ -163,6 +181,47 @@ def leaf_bounds(pf, i, o, z, zo, u):
     return 0.0, np.inf
 
 
+@njit(cache=True)
+def leaf_reset(pf, i, o, z, zo, k, u, w, f, tx, ty):
+    """The leaf's own mode switch after its guard ``k`` fired at stroke ``u`` (its model's compiled reset);
+    returns the event code (:data:`EVENT_KINDS`), 0 when the guard has no transition."""
+    kind = pf[i, o]
+    if kind == COUPLER_STACK:
+        return stack_reset(pf, i, o, z, zo, k, u, tx, ty)
+    if kind == CRUMPLE_ZONE:
+        return zone_reset(pf, i, o, z, zo, k, u, tx, ty)
+    if kind == SPRING or kind == RUBBER or kind == HYDRAULIC:
+        return solid_stop_reset(z, i, zo)
+    if kind == SCREW_COUPLING:
+        return screw_reset(z, i, zo)
+    if kind == FRICTION_REAL:
+        return friction_real_reset(pf, i, o, z, zo, k, u, tx, ty)
+    if kind == FRICTION_THEORETICAL:
+        return friction_theoretical_reset(z, i, zo, k)
+    if kind == DEFORMATION_TUBE:
+        return tube_reset(pf, i, o, z, zo, k, u)
+    if kind == SHEAR_OFF:
+        return shear_reset(pf, i, o, z, zo, u)
+    return 0
+
+
+@njit(cache=True)
+def leaf_engage(pf, i, o, z, zo):
+    """The leaf starts to be loaded from rest (a fresh contact): its model's own engage; the one-column
+    models (springs, rubber, hydraulic, screw coupling, theoretical friction) go back to their initial
+    mode 0. Crumple zones and shear-off devices keep their history."""
+    kind = pf[i, o]
+    if kind == COUPLER_STACK:
+        stack_engage(z, i, zo)
+    elif kind == DEFORMATION_TUBE:
+        tube_engage(pf, i, o, z, zo)
+    elif kind == FRICTION_REAL:
+        friction_real_engage(pf, i, o, z, zo)
+    elif (kind == SPRING or kind == RUBBER or kind == HYDRAULIC or kind == SCREW_COUPLING
+          or kind == FRICTION_THEORETICAL):
+        z[i, zo] = 0.0
+
+
 # --- a part: an anticlimber over a leaf, a side-buffer pair, or a leaf --------------------------------
 @njit(cache=True)
 def part_force(pf, i, o, z, zo, u, w, tx, ty, scratch):
@@ -221,6 +280,36 @@ def part_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty):
         leaf_guards(pf, i, o + 2, z, zo, u, w, f / pf[i, o + 1], g, go, tx, ty)
         return
     leaf_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty)
+
+
+@njit(cache=True)
+def part_reset(pf, i, o, z, zo, k, u, w, f, tx, ty):
+    """An anticlimber's gap closing (contact, its structure engaged) or opening (separation), or its
+    structure's guard at the structure's stroke; one buffer of a side-buffer pair at its share of the force;
+    else the leaf's."""
+    if pf[i, o] == ANTICLIMBER:
+        if k == 0:
+            if z[i, zo] == AC_OPEN:
+                z[i, zo] = AC_CONTACT
+                leaf_engage(pf, i, o + 3, z, zo + 1)
+                return AC_CONTACT_EVENT
+            z[i, zo] = AC_OPEN
+            return AC_SEPARATION_EVENT
+        return leaf_reset(pf, i, o + 3, z, zo + 1, k - 1, u - pf[i, o + 1], w, f, tx, ty)
+    if pf[i, o] == SIDE_BUFFERS:
+        return leaf_reset(pf, i, o + 2, z, zo, k, u, w, f / pf[i, o + 1], tx, ty)
+    return leaf_reset(pf, i, o, z, zo, k, u, w, f, tx, ty)
+
+
+@njit(cache=True)
+def part_engage(pf, i, o, z, zo):
+    """A fresh contact: an anticlimber is open (its structure engages when the gap closes)."""
+    if pf[i, o] == ANTICLIMBER:
+        z[i, zo] = AC_OPEN
+    elif pf[i, o] == SIDE_BUFFERS:
+        leaf_engage(pf, i, o + 2, z, zo)
+    else:
+        leaf_engage(pf, i, o, z, zo)
 
 
 # --- a node: a parallel of parts, or one part, its block at ``o`` and its state at ``zo`` ------------
@@ -334,6 +423,58 @@ def node_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty, scratch):
             part_guards(pf, i, ob, z, zb, u, w, fk, g, go + gk, tx, ty)
         return
     part_guards(pf, i, o, z, zo, u, w, f, g, go, tx, ty)
+
+
+@njit(cache=True, inline="always")
+def _mode_of(pf, i, o, z, zo):
+    """The mode code of the part or node at ``o`` (0 for an empty slot), as its composite logs it."""
+    return 0.0 if pf[i, o] == EMPTY else z[i, zo]
+
+
+@njit(cache=True)
+def parallel_code(pf, i, o, z, zo):
+    """The parallel's mode code for logs, ``z[i, zo]``: its paths' modes as the digits of
+    ``sum mode_k 10^k``."""
+    code = 0.0
+    for k in range(int(pf[i, o + 1])):
+        ob, zb = _path(pf, i, o, zo, k)
+        code += _mode_of(pf, i, ob, z, zb) * 10.0**k
+    z[i, zo] = code
+
+
+@njit(cache=True)
+def node_reset(pf, i, o, z, zo, k, u, w, f, tx, ty, scratch):
+    """Guard ``k`` of the node at ``o``: a parallel's pending free motion (0), else the guard of the path it
+    belongs to, at the share of the force that path carries. When a coupler shears off and no other path
+    carries force, the free motion is flagged (its guard fires next)."""
+    if pf[i, o] != PARALLEL:
+        return part_reset(pf, i, o, z, zo, k, u, w, f, tx, ty)
+    if k == 0:
+        z[i, zo + 1] = 0.0
+        return FREE_MOTION
+    p = 0
+    for q in range(int(pf[i, o + 1])):  # the last path whose guards start at or before k
+        if int(pf[i, o + 4 + 3 * q]) <= k:
+            p = q
+    ob, zb = _path(pf, i, o, zo, p)
+    fk = path_share(pf, i, o, z, zo, u, f, p, tx, ty, scratch)
+    code = part_reset(pf, i, ob, z, zb, k - int(pf[i, o + 4 + 3 * p]), u, w, fk, tx, ty)
+    if code == SHEAR_EVENTS[0] or code == SHEAR_EVENTS[1]:
+        if node_force(pf, i, o, z, zo, u, 0.0, tx, ty, scratch) <= 0.0:
+            z[i, zo + 1] = 1.0  # nothing else carries: the bodies move freely
+    parallel_code(pf, i, o, z, zo)
+    return code
+
+
+@njit(cache=True)
+def node_engage(pf, i, o, z, zo):
+    if pf[i, o] != PARALLEL:
+        part_engage(pf, i, o, z, zo)
+        return
+    for k in range(int(pf[i, o + 1])):
+        ob, zb = _path(pf, i, o, zo, k)
+        part_engage(pf, i, ob, z, zb)
+    parallel_code(pf, i, o, z, zo)
 
 
 # --- two members in series (buffers/series.py) -----------------------------------------------------
@@ -512,6 +653,54 @@ def tree_guards(pf, i, z, u, w, f, g, go, ng, active, tx, ty, scratch):
     node_guards(pf, i, ROOT, z, ROOT, u, w, f, g, go, tx, ty, scratch)
 
 
+@njit(cache=True)
+def series_code(pf, i, z):
+    """A series' mode code for logs, ``z[i, 0]``."""
+    oa, za = _member(pf, i, MEMBER_A)
+    ob, zb = _member(pf, i, MEMBER_B)
+    z[i, 0] = _mode_of(pf, i, oa, z, za) * SERIES_CODE + _mode_of(pf, i, ob, z, zb)
+
+
+@njit(cache=True)
+def tree_reset(pf, i, z, k, u, w, f, tx, ty, scratch):
+    """The mode switch of instance ``i`` after its guard ``k`` fired at stroke ``u``, rate ``w`` and force
+    ``f`` (edits ``z[i]``); returns the event code (:data:`EVENT_KINDS`), 0 for a guard without a
+    transition. A series resets the member the guard belongs to at its stroke and rate of the split; a
+    member that has just become rigid keeps that stroke. The composite families' ``reset`` and the compiled
+    loop (``consists.kernel.solver.advance``) both call it."""
+    if pf[i, 0] != SERIES:
+        return node_reset(pf, i, ROOT, z, ROOT, k, u, w, f, tx, ty, scratch)
+    ua, wa, ra, rb = series_strokes(pf, i, z, u, w, tx, ty, scratch)
+    oa, za = _member(pf, i, MEMBER_A)
+    ob, zb = _member(pf, i, MEMBER_B)
+    kb = int(pf[i, 6])  # member B's first guard
+    if k < kb:
+        code = node_reset(pf, i, oa, z, za, k, ua, wa, f, tx, ty, scratch)
+    else:
+        code = node_reset(pf, i, ob, z, zb, k - kb, u - ua, w - wa, f, tx, ty, scratch)
+    if node_rigid(pf, i, oa, z, za) and not ra:
+        z[i, 1] = ua
+    if node_rigid(pf, i, ob, z, zb) and not rb:
+        z[i, 2] = u - ua
+    series_code(pf, i, z)
+    return code
+
+
+@njit(cache=True)
+def tree_engage(pf, i, z):
+    """Instance ``i`` starts to be loaded from rest (its connection closed the slack): every part's own
+    engage; a series forgets its members' frozen strokes."""
+    if pf[i, 0] != SERIES:
+        node_engage(pf, i, ROOT, z, ROOT)
+        return
+    oa, za = _member(pf, i, MEMBER_A)
+    ob, zb = _member(pf, i, MEMBER_B)
+    node_engage(pf, i, oa, z, za)
+    node_engage(pf, i, ob, z, zb)
+    z[i, 1] = z[i, 2] = 0.0
+    series_code(pf, i, z)
+
+
 # --- the composite families' loops over their instances (buffers.jit.KernelFamily) -----------------
 @njit(cache=True)
 def tree_instances(u, w, f, z, pf, tx, ty, ng):
@@ -534,6 +723,16 @@ def tree_limits(u, z, pf, tx, ty):
         RG[i] = tree_rigid(pf, i, z)
         LO[i], HI[i] = tree_bounds(pf, i, z, u[i], tx, ty, scratch)
     return R, RG, LO, HI
+
+
+@njit(cache=True)
+def tree_codes(pf, z):
+    """Every instance's mode code for logs (:func:`parallel_code`, :func:`series_code`)."""
+    for i in range(z.shape[0]):
+        if pf[i, 0] == SERIES:
+            series_code(pf, i, z)
+        elif pf[i, 0] == PARALLEL:
+            parallel_code(pf, i, ROOT, z, ROOT)
 
 
 @njit(cache=True)
@@ -564,6 +763,28 @@ class TreeFamily(KernelFamily):
         return tree_instances(u, w, f, z, pf, tx, ty, self.n_guards)
 
     _limits = staticmethod(tree_limits)
+
+    def _with_codes(self, z):
+        """``z`` with every instance's mode code for logs (a parallel's or a series', else left as it is)."""
+        tree_codes(self.kernel_arrays()[0], z)
+        return z
+
+    def reset(self, i, k, u, w, f, z):
+        pf, tx, ty = self.kernel_arrays()
+        zc = self._zc(z)
+        code = tree_reset(pf, int(i), zc, int(k), float(u), float(w), float(f), tx, ty, np.empty(4))
+        if zc is not z:
+            z[i] = zc[i]
+        if code == 0:
+            raise RuntimeError(f"{self.model}: no transition for guard {k} of instance {i}")
+        return EVENT_KINDS[code]
+
+    def engage(self, i, z):
+        pf = self.kernel_arrays()[0]
+        zc = self._zc(z)
+        tree_engage(pf, int(i), zc)
+        if zc is not z:
+            z[i] = zc[i]
 
     def _arrays_for(self, u, w, z):
         """Arguments of the loops above for all instances (``u``, ``w`` broadcast, ``z`` contiguous)."""

@@ -76,25 +76,12 @@ class Anticlimber(TreeFamily, Element):
         self.sub.initial_state(self._Z(z))
         return z
 
-    def engage(self, i, z):
-        z[i, 0] = OPEN  # the structure engages when the gap closes (its own guard)
-
     def block(self, i: int, tabs) -> list[float]:
         """Instance ``i`` as a part of a tree (``buffers.tree``): gap, the structure's guard count, its block."""
         return [float(ANTICLIMBER), self.gap[i], float(self.sub.n_guards), *self.sub.block(i, tabs)]
 
     def can_lock(self):
         return self.sub.can_lock()
-
-    def reset(self, i, k, u, w, f, z):
-        if k == 0:
-            if z[i, 0] == OPEN:
-                z[i, 0] = CONTACT
-                self.sub.engage(i, self._Z(z))
-                return "anticlimber_contact"
-            z[i, 0] = OPEN
-            return "anticlimber_separation"
-        return self.sub.reset(i, k - 1, u - self.gap[i], w, f, self._Z(z))
 
     def stored(self, u, z):
         s = self.sub.stored(u - self.gap, self._Z(z))

@@ -77,6 +77,72 @@ def stack_rest(z, i, zo):
     return BIG if z[i, zo] == SHEARED else z[i, zo + 1]
 
 
+GEAR_COMPRESS, GEAR_BOTTOMING, GEAR_RELEASED, TUBE_EXHAUSTED = 21, 22, 23, 24  # event codes of stack_reset
+TUBE_CRUSH_START, TUBE_CRUSH_STOP, SHEAR_OFF = 25, 26, 27
+EVENT_KINDS = {GEAR_COMPRESS: "gear_compress", GEAR_BOTTOMING: "gear_bottoming", GEAR_RELEASED: "gear_released",
+               TUBE_EXHAUSTED: "tube_exhausted", TUBE_CRUSH_START: "tube_crush_start",
+               TUBE_CRUSH_STOP: "tube_crush_stop", SHEAR_OFF: "shear_off"}
+
+
+@njit(cache=True, inline="always")
+def stack_engage(z, i, zo):
+    """A fresh contact: the gear not solid, a crushing tube back to elastic, and ``gear_compress`` pending
+    (logged at the contact instant) unless it has sheared off."""
+    z[i, zo + 2] = 0.0
+    if z[i, zo] == CRUSHING:
+        z[i, zo] = ELASTIC
+    z[i, zo + 4] = 1.0 if z[i, zo] != SHEARED else 0.0
+
+
+@njit(cache=True, inline="always")
+def stack_held(pf, i, o, F, exhausted):
+    """Elastic energy held in gear and tube at force ``F`` (J): each part's compliance up to its knee, the
+    solid compliance beyond (the tube's only once exhausted)."""
+    cg, cgs, fgb, ct, cts, fp = pf[i, o + 1], pf[i, o + 2], pf[i, o + 3], pf[i, o + 4], pf[i, o + 5], pf[i, o + 6]
+    fg = min(F, fgb)
+    eg = 0.5 * cg * fg**2 + 0.5 * cgs * (F**2 - fg**2)
+    ft = min(F, fp) if exhausted else F
+    return eg + 0.5 * ct * ft**2 + 0.5 * cts * (F**2 - ft**2)
+
+
+@njit(cache=True, inline="always")
+def stack_reset(pf, i, o, z, zo, k, u, tx, ty):
+    """The mode switch after guard ``k`` fired at stroke ``u`` (edits ``z[i, zo:zo+5]``, the guards of
+    :func:`stack_guards`); returns the event's code (:data:`EVENT_KINDS`). At shear-off the elastic energy
+    held in gear and tube is lost with the coupler (kept in ``z[i, zo + 3]``)."""
+    m = z[i, zo]
+    if k == 3:
+        z[i, zo + 4] = 0.0
+        return GEAR_COMPRESS
+    if k == 2:
+        z[i, zo + 2] = 1.0 - z[i, zo + 2]
+        return GEAR_BOTTOMING if z[i, zo + 2] > 0 else GEAR_RELEASED
+    if k == 1:
+        z[i, zo], z[i, zo + 1] = EXHAUSTED, pf[i, o + 7]
+        return TUBE_EXHAUSTED
+    if m == ELASTIC:
+        z[i, zo] = CRUSHING
+        return TUBE_CRUSH_START
+    if m == CRUSHING:
+        z[i, zo + 1] = u - pf[i, o + 10]  # the plastic set while crushing at F_p: u - x(F_p)
+        z[i, zo] = ELASTIC
+        return TUBE_CRUSH_STOP
+    F = stack_force(pf, i, o, z, zo, u, 0.0, tx, ty)  # (exhausted)
+    z[i, zo + 3] = stack_held(pf, i, o, F, True)
+    z[i, zo] = SHEARED
+    return SHEAR_OFF
+
+
+@njit(cache=True)
+def _stored(pf, F, z):
+    """Elastic energy held by every instance at its force ``F`` (:func:`stack_held`; none once sheared)."""
+    out = np.zeros(F.size)
+    for i in range(F.size):
+        if z[i, 0] != SHEARED:
+            out[i] = stack_held(pf, i, 0, F[i], z[i, 0] == EXHAUSTED)
+    return out
+
+
 @njit(cache=True)
 def _limits(u, z, pf, tx, ty):
     n = z.shape[0]
@@ -180,18 +246,16 @@ class CouplerStack(KernelFamily, Element):
         return self._xg(F) + self._xt(F, exhausted)
 
     def _p_crush(self, u):
-        """Plastic set while the tube crushes at Fp."""
-        return u - self._x(self.fp, np.zeros(self.n, dtype=bool))
+        """Plastic set while the tube crushes at Fp: ``u - x(F_p)`` (the block's ``x(F_p)``, as
+        :func:`stack_reset`)."""
+        return u - self.kernel_arrays()[0][:, 10]
 
     def _plastic(self, u, z):
         return np.where(z[:, 0] == CRUSHING, self._p_crush(u), z[:, 1])
 
     # --- protocol ------------------------------------------------------------------------------
     def engage(self, i, z):
-        z[i, 2] = 0.0
-        if z[i, 0] == CRUSHING:
-            z[i, 0] = ELASTIC
-        z[i, 4] = 1.0 if z[i, 0] != SHEARED else 0.0  # log 'gear_compress' at the contact instant
+        stack_engage(z, int(i), 0)
 
     def block(self, i: int, tabs=None) -> list[float]:
         """Kernel parameters of instance ``i``: kind, ``c_g, c_gs, F_gb, c_t, c_ts, F_p, s_max, F_s``,
@@ -206,46 +270,12 @@ class CouplerStack(KernelFamily, Element):
     _limits = staticmethod(_limits)
 
     def reset(self, i, k, u, w, f, z):
-        m = z[i, 0]
-        if k == 3:
-            z[i, 4] = 0.0
-            return "gear_compress"
-        if k == 2:
-            z[i, 2] = 1.0 - z[i, 2]
-            return "gear_bottoming" if z[i, 2] > 0 else "gear_released"
-        if k == 1:
-            z[i, 0], z[i, 1] = EXHAUSTED, self.smax[i]
-            return "tube_exhausted"
-        if m == ELASTIC:
-            z[i, 0] = CRUSHING
-            return "tube_crush_start"
-        if m == CRUSHING:
-            z[i, 1] = self._p_one(i, u)
-            z[i, 0] = ELASTIC
-            return "tube_crush_stop"
-        # EXHAUSTED: the shear-off releases; the elastic energy held in gear and tube is lost with it
-        uu = np.zeros(self.n)
-        uu[i] = u
-        z[i, 3] = float(self.stored(uu, z)[i])
-        z[i, 0] = SHEARED
-        return "shear_off"
-
-    def _p_one(self, i, u):
-        uu = np.full(self.n, u)
-        return float(self._p_crush(uu)[i])
-
-    def _E(self, F, exhausted):
-        """Elastic energy held in gear and tube at force F (J)."""
-        fgb = np.minimum(F, self.fgb)
-        eg = 0.5 * self.cg * fgb**2 + 0.5 * self.cgs * (F**2 - fgb**2)
-        ft = np.where(exhausted, np.minimum(F, self.fp), F)
-        et = 0.5 * self.ct * ft**2 + 0.5 * self.cts * (F**2 - ft**2)
-        return eg + et
+        pf, tx, ty = self.kernel_arrays()
+        return EVENT_KINDS[stack_reset(pf, int(i), 0, z, 0, int(k), float(u), tx, ty)]
 
     def stored(self, u, z):
-        m = z[:, 0]
         F = self.force(u, np.zeros(self.n), z)
-        return np.where(m == SHEARED, 0.0, self._E(F, m == EXHAUSTED))
+        return _stored(self.kernel_arrays()[0], F, self._zc(z))
 
     def dissipated(self, u, z):
         """Plastic work of the tube plus the elastic energy lost at shear-off (state function, J)."""

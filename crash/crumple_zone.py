@@ -61,6 +61,34 @@ def zone_rest(z, i, zo):
     return z[i, zo + 3]
 
 
+CRUSH_START, SURVIVAL_LOADED, RELOAD, UNLOAD_START = 31, 32, 33, 34  # event codes of zone_reset
+EVENT_KINDS = {CRUSH_START: "crumple_crush_start", SURVIVAL_LOADED: "survival_space_loaded",
+               RELOAD: "crumple_reload", UNLOAD_START: "crumple_unload"}
+
+
+@njit(cache=True, inline="always")
+def zone_reset(pf, i, o, z, zo, k, u, tx, ty):
+    """The mode switch after guard ``k`` fired at stroke ``u`` (edits ``z[i, zo:zo+4]``): the crush starts
+    or the survival space is reached (guard 1); reloading meets the envelope again; or a reversal, which
+    unloads from ``(u, F_env(u))`` and leaves the set ``u - F/k``. Returns the event's code
+    (:data:`EVENT_KINDS`)."""
+    s1, s_end, ku, kus = pf[i, o + 3], pf[i, o + 4], pf[i, o + 5], pf[i, o + 6]
+    m = z[i, zo]
+    if k == 1:
+        z[i, zo] = CRUSH if m == RAMP else SURVIVAL
+        return CRUSH_START if m == RAMP else SURVIVAL_LOADED
+    if m == UNLOAD:  # reload reaches the envelope again
+        s = z[i, zo + 1]
+        z[i, zo] = RAMP if s < s1 else (CRUSH if s < s_end else SURVIVAL)
+        return RELOAD
+    fm = table(tx, ty, int(pf[i, o + 1]), int(pf[i, o + 2]), max(u, 0.0))
+    z[i, zo + 1], z[i, zo + 2] = u, fm
+    kk = kus if u > s_end else ku
+    z[i, zo + 3] = max(u - fm / kk, 0.0)
+    z[i, zo] = UNLOAD
+    return UNLOAD_START
+
+
 @njit(cache=True)
 def _limits(u, z, pf, tx, ty):
     n = z.shape[0]
@@ -198,21 +226,8 @@ class CrumpleZone(KernelFamily, Element):
     _limits = staticmethod(_limits)
 
     def reset(self, i, k, u, w, f, z):
-        m = z[i, 0]
-        if k == 1:
-            z[i, 0] = CRUSH if m == RAMP else SURVIVAL
-            return "crumple_crush_start" if m == RAMP else "survival_space_loaded"
-        if m == UNLOAD:  # reload reaches the envelope again
-            s = z[i, 1]
-            z[i, 0] = RAMP if s < self.s1[i] else (CRUSH if s < self.s_end[i] else SURVIVAL)
-            return "crumple_reload"
-        uu = np.full(self.n, u)
-        fm = float(self.envelope(uu)[i])
-        z[i, 1], z[i, 2] = u, fm
-        k = self.kus[i] if u > self.s_end[i] else self.ku[i]
-        z[i, 3] = max(u - fm / k, 0.0)
-        z[i, 0] = UNLOAD
-        return "crumple_unload"
+        pf, tx, ty = self.kernel_arrays()
+        return EVENT_KINDS[zone_reset(pf, int(i), 0, z, 0, int(k), float(u), tx, ty)]
 
     def _smax(self, u, z):
         return np.where(z[:, 0] == UNLOAD, z[:, 1], np.maximum(u, z[:, 1]))

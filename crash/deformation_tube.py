@@ -21,8 +21,8 @@ _HYST = 1e-10  # relative hysteresis of re-entering the crush from elastic (belo
 
 @njit(cache=True, inline="always")
 def tube_force(pf, i, o, z, zo, u):
-    """Force of instance ``i`` (block ``pf[i, o:o+6]``, :meth:`DeformationTube.block`: kind, ``Fp, ke,
-    s_max, k_solid, ue = Fp/ke``; state ``z[i, zo:zo+2]``: mode, plastic set): elastic from the set,
+    """Force of instance ``i`` (block ``pf[i, o:o+7]``, :meth:`DeformationTube.block`: kind, ``Fp, ke,
+    s_max, k_solid, ue = Fp/ke``, rigid-plastic; state ``z[i, zo:zo+2]``: mode, plastic set): elastic from the set,
     ``Fp`` while crushing, solid beyond the crush stroke; 0 rigid (a constraint force) or free."""
     m = z[i, zo]
     if m == ELASTIC:
@@ -69,6 +69,47 @@ def tube_rest(z, i, zo):
 def tube_bounds(pf, i, o):
     """Admissible force of a rigid (rigid-plastic, not crushing) tube: 0 to ``Fp``."""
     return 0.0, pf[i, o + 1]
+
+
+CRUSH_START, CRUSH_EXHAUSTED, CRUSH_STOP, RELEASE, SOLID_RELEASED = 41, 42, 43, 44, 45  # codes of tube_reset
+EVENT_KINDS = {CRUSH_START: "crush_start", CRUSH_EXHAUSTED: "crush_exhausted", CRUSH_STOP: "crush_stop",
+               RELEASE: "release", SOLID_RELEASED: "solid_released"}
+
+
+@njit(cache=True, inline="always")
+def tube_engage(pf, i, o, z, zo):
+    """A fresh contact: crushing at once when rigid-plastic, else elastic; the plastic set stays."""
+    z[i, zo] = PLASTIC if pf[i, o + 6] > 0 else ELASTIC
+
+
+@njit(cache=True, inline="always")
+def tube_reset(pf, i, o, z, zo, k, u):
+    """The mode switch after guard ``k`` fired at stroke ``u`` (edits ``z[i, zo:zo+2]``); returns the
+    event's code (:data:`EVENT_KINDS`). The family's ``reset`` and the compiled tree both call it."""
+    smax, ue, rigid_plastic = pf[i, o + 3], pf[i, o + 5], pf[i, o + 6] > 0
+    m = z[i, zo]
+    if m == ELASTIC:
+        z[i, zo] = PLASTIC
+        return CRUSH_START
+    if m == PLASTIC:
+        if k == 1:
+            z[i, zo], z[i, zo + 1] = SOLID, smax
+            return CRUSH_EXHAUSTED
+        z[i, zo + 1] = u - ue
+        z[i, zo] = RIGID if rigid_plastic else ELASTIC
+        return CRUSH_STOP
+    if m == RIGID:
+        if k == 0:
+            z[i, zo] = PLASTIC
+            return CRUSH_START
+        z[i, zo] = FREE
+        return RELEASE
+    if m == FREE:
+        z[i, zo] = PLASTIC
+        return CRUSH_START
+    z[i, zo] = RIGID if rigid_plastic else ELASTIC  # leaving solid on unloading
+    z[i, zo + 1] = smax
+    return SOLID_RELEASED
 
 
 @njit(cache=True)
@@ -135,39 +176,19 @@ class DeformationTube(KernelFamily, Element):
         return z
 
     def engage(self, i, z):
-        z[i, 0] = PLASTIC if self.rigid_plastic[i] else ELASTIC  # the plastic set z[i, 1] stays
+        tube_engage(self.kernel_arrays()[0], int(i), 0, z, 0)
 
     def block(self, i: int, tabs=None) -> list[float]:
-        """Kernel parameters of instance ``i``: kind, ``Fp, ke, s_max, k_solid``, elastic deflection at ``Fp``."""
-        return [float(DEFORMATION_TUBE), self.fp[i], self.ke[i], self.smax[i], self.ks[i], self.ue[i]]
+        """Kernel parameters of instance ``i``: kind, ``Fp, ke, s_max, k_solid``, elastic deflection at ``Fp``,
+        rigid-plastic (1) or not (0)."""
+        return [float(DEFORMATION_TUBE), self.fp[i], self.ke[i], self.smax[i], self.ks[i], self.ue[i],
+                float(self.rigid_plastic[i])]
 
     _instances = staticmethod(_instances)
     _limits = staticmethod(_limits)
 
     def reset(self, i, k, u, w, f, z):
-        m = z[i, 0]
-        if m == ELASTIC:
-            z[i, 0] = PLASTIC
-            return "crush_start"
-        if m == PLASTIC:
-            if k == 1:
-                z[i, 0], z[i, 1] = SOLID, self.smax[i]
-                return "crush_exhausted"
-            z[i, 1] = u - self.ue[i]
-            z[i, 0] = RIGID if self.rigid_plastic[i] else ELASTIC
-            return "crush_stop"
-        if m == RIGID:
-            if k == 0:
-                z[i, 0] = PLASTIC
-                return "crush_start"
-            z[i, 0] = FREE
-            return "release"
-        if m == FREE:
-            z[i, 0] = PLASTIC
-            return "crush_start"
-        z[i, 0] = RIGID if self.rigid_plastic[i] else ELASTIC  # leaving solid on unloading
-        z[i, 1] = self.smax[i]
-        return "solid_released"
+        return EVENT_KINDS[tube_reset(self.kernel_arrays()[0], int(i), 0, z, 0, int(k), float(u))]
 
     def stored(self, u, z):
         m, up = z[:, 0], z[:, 1]

@@ -17,7 +17,7 @@ from pydantic import Field, ValidationInfo, field_validator
 
 from drawbar.buffers.base import Element, ElementParams, check_level, family_of, parse_member
 from drawbar.buffers.composite import Member
-from drawbar.buffers.tree import PARALLEL, TreeFamily, path_shares
+from drawbar.buffers.tree import PARALLEL, TreeFamily
 
 
 class ParallelParams(ElementParams):
@@ -81,23 +81,11 @@ class Parallel(TreeFamily, Element):
     def _Z(self, z, k):
         return z[:, self.cols[k]]
 
-    def _code(self, z):
-        code = np.zeros(self.n)
-        for k, s in enumerate(self.slots):
-            code += s.mode(self._Z(z, k)) * 10**k
-        return code
-
     def initial_state(self):
         z = np.zeros((self.n, self.n_state))
         for k, s in enumerate(self.slots):
             s.initial_state(self._Z(z, k))
-        z[:, 0] = self._code(z)
-        return z
-
-    def engage(self, i, z):
-        for k, s in enumerate(self.slots):
-            s.engage(i, self._Z(z, k))
-        z[:, 0] = self._code(z)
+        return self._with_codes(z)
 
     def block(self, i: int, tabs) -> list[float]:
         """Instance ``i`` as a node of a tree (``buffers.tree``): the number of paths, per path ``(block
@@ -114,24 +102,6 @@ class Parallel(TreeFamily, Element):
         for s in self.slots:
             out |= s.can_lock()
         return out
-
-    def reset(self, i, k, u, w, f, z):
-        if k == 0:
-            z[i, 1] = 0.0
-            return "free_motion"
-        uu = np.full(self.n, u)
-        for p, s in enumerate(self.slots):
-            sl = self.gcols[p]
-            if sl.start <= k < sl.stop:
-                fk = path_shares(uu, np.full(self.n, f), self._zc(z), *self.kernel_arrays(), p)[i]
-                kind = s.reset(i, k - sl.start, u, w, float(fk), self._Z(z, p))
-                if kind == "shear_off":
-                    rest = float(self.force(uu, np.zeros(self.n), z)[i])
-                    if rest <= 0.0:
-                        z[i, 1] = 1.0  # nothing else carries: the bodies move freely
-                z[:, 0] = self._code(z)
-                return kind
-        raise IndexError(k)
 
     def stored(self, u, z):
         return np.sum([s.stored(u, self._Z(z, k)) for k, s in enumerate(self.slots)], axis=0)

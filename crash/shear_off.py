@@ -36,6 +36,18 @@ def shear_rest(z, i, zo):
     return BIG if z[i, zo] == SHEARED else 0.0
 
 
+SHEARED_OFF = 51  # the event code of shear_reset
+EVENT_KINDS = {SHEARED_OFF: "shear_off"}
+
+
+@njit(cache=True, inline="always")
+def shear_reset(pf, i, o, z, zo, u):
+    """It shears at stroke ``u``: the elastic energy it held is released (kept in ``z[i, zo + 1]``, J)."""
+    z[i, zo + 1] = 0.5 * pf[i, o + 2] * u**2
+    z[i, zo] = SHEARED
+    return SHEARED_OFF
+
+
 @njit(cache=True)
 def _instances(u, w, f, z, pf, tx, ty):
     F = np.empty(u.size)
@@ -92,9 +104,7 @@ class ShearOff(KernelFamily, Element):
     _limits = staticmethod(_limits)
 
     def reset(self, i, k, u, w, f, z):
-        z[i, 1] = 0.5 * self.k[i] * u**2
-        z[i, 0] = SHEARED
-        return "shear_off"
+        return EVENT_KINDS[shear_reset(self.kernel_arrays()[0], int(i), 0, z, 0, float(u))]
 
     def stored(self, u, z):
         return np.where(z[:, 0] == SHEARED, 0.0, 0.5 * self.k * u**2)

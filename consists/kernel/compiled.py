@@ -9,20 +9,20 @@ import numpy as np
 
 from drawbar.consists.system import Aux, TrainSystem
 
-from drawbar.buffers.friction_real import EVENT_KINDS as FRICTION_REAL_EVENTS
-from drawbar.buffers.friction_theoretical import EVENT_KINDS as FRICTION_THEORETICAL_EVENTS
 from drawbar.buffers.friction_theoretical import LOCK as FT_LOCK
+from drawbar.buffers.tree import EVENT_KINDS as TREE_EVENTS
+from drawbar.buffers.tree import SHEAR_EVENTS
 from drawbar.consists.recorder import Event
 
-from .elements import FRICTION_REAL, FRICTION_THEORETICAL
+from .elements import FRICTION_REAL, FRICTION_THEORETICAL, SPRING, TREE
 from .lower import air_dynamic, guard_map, schedule_segments, side_instances
 from .rhs import evaluate_into, outputs, scratch
 from .solver import A, B, C, E, PD, advance, bracket, dense, flip_peaks, forces_at, step_into, track_peaks
 from .solver import CASCADE, HANDOVER, LOCK_SPEED, NO_TRANSITION, STOP, YIELD  # noqa: F401  (why advance returned)
 from .solver import NO_SIDE, SCHEDULE_PASSED, SLACK_CLOSED_BUFF, SLACK_CLOSED_DRAFT, SLACK_OPENED
 
-# the event kinds advance logs by code: a real or theoretical friction gear's, the connection wrapper's
-_EVENT_KINDS = {**FRICTION_REAL_EVENTS, **FRICTION_THEORETICAL_EVENTS, SLACK_CLOSED_BUFF: "slack_closed_buff", SLACK_CLOSED_DRAFT: "slack_closed_draft",
+# the event kinds advance logs by code: every model's and composite's (buffers.tree), the connection wrapper's
+_EVENT_KINDS = {**TREE_EVENTS, SLACK_CLOSED_BUFF: "slack_closed_buff", SLACK_CLOSED_DRAFT: "slack_closed_draft",
                 SLACK_OPENED: "slack_opened"}
 
 
@@ -96,15 +96,21 @@ class CompiledSystem:
         self.sync()
         self.gmap = guard_map(conns)
         self.buff_inst, self.draft_inst = side_instances(conns)
-        # connections whose every gear is a real friction gear evaluated directly (not a part of a tree)
         ik = P[4]
-        self._real_gears, self._ft_gears = (self._direct(kind) for kind in (FRICTION_REAL, FRICTION_THEORETICAL))
         # every part that can lock is a theoretical friction gear evaluated directly (no tree): the compiled
         # loop may lock it itself (solver.relink)
         lockable = {id(g) for g in self._lockable}
         self._locks_direct = all(bool(np.all(ik[a:b, 0] == FRICTION_THEORETICAL)) for a, b, g in self._zs
                                  if id(g) in lockable)
         self._in_consist = np.array([k != "contact" for k in conns.contact_kind], dtype=bool)
+        # the instances whose resets advance applies itself (with the theoretical gears where it may lock
+        # them): real friction gears, springs, and trees with no part that locks (solver.advance)
+        kind = ik[:, 0]
+        self._reset_ok = ((kind == FRICTION_REAL) | (kind == SPRING)
+                          | ((kind == TREE) & (ik[:, 5] == 0))) if ik.size else np.zeros(0, dtype=bool)
+        self._reset_ok_ft = self._reset_ok | (kind == FRICTION_THEORETICAL) if ik.size else self._reset_ok
+        self._slack_gears = {ft: self._gears_of(mask) for ft, mask in ((False, self._reset_ok),
+                                                                       (True, self._reset_ok_ft))}
         # scratch of the evaluations and steps called from Python (their results are always new arrays)
         self._tmp, self._stage = scratch(P), outputs(P)
         self._yi = np.empty(P[2])  # (P[2]: the state size)
@@ -113,14 +119,12 @@ class CompiledSystem:
         self._rec = {}  # the recorder's rows of one advance call, by whether a recorder listens (solver._row)
         self._deltas = (np.zeros(cap, dtype=np.int64), np.zeros((cap, width)), np.zeros(cap, dtype=np.int64))
 
-    def _direct(self, kind: int) -> np.ndarray:
-        """The connections whose every gear is of family ``kind`` (its kind code), evaluated directly (not a
-        part of a tree)."""
-        ik = self.P[4]
-        direct = np.ones(self.sys.m, dtype=bool)
+    def _gears_of(self, ok: np.ndarray) -> np.ndarray:
+        """The connections whose every gear is an instance in ``ok``."""
+        out = np.ones(self.sys.m, dtype=bool)
         for inst in (self.buff_inst, self.draft_inst):
-            direct &= (inst < 0) | (ik[np.maximum(inst, 0), 0] == kind)
-        return direct
+            out &= (inst < 0) | ok[np.maximum(inst, 0)] if ok.size else inst < 0
+        return out
 
     def sync(self) -> None:
         """Copy the mode states (changed by the reference resets) into the kernel's arrays."""
@@ -270,15 +274,14 @@ class CompiledSystem:
         ft_ok = self._locks_direct and not (self._held.any() or self.stuck.any() or s.fixed.any() or s.frozen)
         # the slack events advance may apply itself: a coupling (not faces that have not coupled yet) whose
         # gears are real friction gears, or theoretical ones where it may lock them
-        gears = (self._real_gears | self._ft_gears) if ft_ok else self._real_gears
-        slack_ok = gears & (self._in_consist | conns.coupled)
+        slack_ok = self._slack_gears[bool(ft_ok)] & (self._in_consist | conns.coupled)
         passes = np.asarray(passes, dtype=float)
         pass_owner = np.asarray(pass_owner, dtype=np.int64)
         r = advance(t, y, dy, aux.kernel_out, h, t_stop, t_end, passes, pass_owner, opt.max_step_s, max_steps,
                     err_scale, opt.rtol,
                     opt.event_tol_s, opt.refine_peaks, kinks_whole, self.gmap, slack_ok, self.buff_inst, self.draft_inst,
                     self.sys.n, self.P, self.D, A, B, C, E, PD, *peaks, ev_t, ev_j, ev_code, ev_v, sample is not None, rec,
-                    ft_ok, opt.lock_speed_tol_mps)
+                    ft_ok, opt.lock_speed_tol_mps, self._reset_ok)
         why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, inside, n_pass = r
         events = [(q, self._event(q)) for q in range(n_ev)]
         try:
@@ -294,6 +297,8 @@ class CompiledSystem:
                 for a, b, g in self._zs:
                     g.z[:] = self.z[a:b, : g.z.shape[1]]
                 np.copyto(conns.side, self._side)
+                for q in np.flatnonzero(np.isin(ev_code[:n_ev], SHEAR_EVENTS)):
+                    conns.sheared_off(int(ev_j[q]))  # (advance returned at once: CASCADE)
                 conns.version += 1
         if why == NO_TRANSITION:
             raise RuntimeError(f"friction_real: a guard fired that its mode has no transition for, at t = {t:.9f} s")

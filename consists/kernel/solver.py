@@ -15,8 +15,11 @@ from drawbar.buffers.friction_real import FRICTION_REAL, friction_real_engage, f
 from drawbar.buffers.friction_theoretical import FRICTION_THEORETICAL, LOCK as FT_LOCK, LOCKED as FT_LOCKED
 from drawbar.buffers.friction_theoretical import LOADING as FT_LOADING, UNLOADING as FT_UNLOADING
 from drawbar.buffers.friction_theoretical import friction_theoretical_reset
+from drawbar.buffers.base import solid_stop_reset
+from drawbar.buffers.tree import SHEAR_EVENTS, tree_engage, tree_reset
 from drawbar.consists.constraints import band_cholesky, chain_rows, link_band, project_speeds
 
+from .elements import SPRING, TREE
 from .rhs import connection_force, evaluate_into, guard_values, outputs, scratch
 
 A = np.zeros((6, 6))
@@ -516,7 +519,7 @@ def relink(z, side, ik, front, rear, minv):
 def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_steps, sc, rtol, event_tol, refine,
             kinks_whole,
             gmap, slack_ok, buff_inst, draft_inst, n, P, D, A, B, C, E, PD, peak_c, t_c, peak_t, t_t, stroke,
-            ev_t, ev_j, ev_code, ev_v, record, rec, ft_ok, lock_tol):
+            ev_t, ev_j, ev_code, ev_v, record, rec, ft_ok, lock_tol, reset_ok):
     """Steps of ``Integrator.run`` without returning to Python, while every event is a kink of a real
     friction gear (continuous force: ``friction_real`` reversals and returns onto a curve, bottoming),
     the slack of a coupling whose gears are real friction gears (``slack_ok``) closing or opening, or,
@@ -570,6 +573,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
     nxt = 0
     y1, err, out1 = y, 0.0, out
     why = YIELD
+    tree_tmp = np.empty(4)  # (tree_reset's scratch)
     p = np.int64(0)  # passes taken
     while True:
         if t >= t_stop - 1e-12:
@@ -606,8 +610,8 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                     kinks = kinks and slack_ok[q // 2]
                 elif ik[gmap[q, 0], 0] == FRICTION_THEORETICAL:  # its own resets but the unlocks
                     kinks = kinks and ft_ok and z[gmap[q, 0], 0] != FT_LOCKED
-                elif ik[gmap[q, 0], 0] != FRICTION_REAL:  # not a friction_real gear evaluated directly
-                    kinks = False
+                elif ik[gmap[q, 0], 0] != FRICTION_REAL:  # a tree's or a spring's: where its reset is the loop's
+                    kinks = kinks and reset_ok[gmap[q, 0]]
         if nc > 0 and not kinks:
             return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled, p
         grow = min(5.0, 0.9 * max(err, 1e-10) ** -0.2)
@@ -678,6 +682,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                                 out1, straddled, j)
             done = np.zeros(side.size, dtype=np.bool_)
             relock = False
+            sheared = False  # a coupler left the load path: the connection set changes (handed over)
             for q in range(nc):
                 if not fired[q]:
                     continue
@@ -690,14 +695,26 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                     code = friction_theoretical_reset(z, inst, 0, col)
                     relock = relock or code == FT_LOCK
                     _delta(rec, n_ev, inst, z, NO_SIDE)
-                elif inst >= 0:
+                elif inst >= 0 and ik[inst, 0] == FRICTION_REAL:
                     code = friction_real_reset(pf, inst, 0, z, 0, col, oute[8][inst], tx, ty)
+                    _delta(rec, n_ev, inst, z, NO_SIDE)
+                elif inst >= 0 and ik[inst, 0] == SPRING:
+                    code = solid_stop_reset(z, inst, 0)
+                    _delta(rec, n_ev, inst, z, NO_SIDE)
+                elif inst >= 0:  # a tree, at the force it carries (ConnectionSet.reset)
+                    code = tree_reset(pf, inst, z, col, oute[8][inst], oute[9][inst], oute[11][inst] * oute[1][j], tx,
+                                      ty, tree_tmp)
+                    sheared = sheared or code == SHEAR_EVENTS[0] or code == SHEAR_EVENTS[1]
                     _delta(rec, n_ev, inst, z, NO_SIDE)
                 elif side[j] == 0:  # the slack closes: that side's gear engages from its initial state
                     side[j] = 1 if col == 0 else -1
                     engaged = buff_inst[j] if col == 0 else draft_inst[j]
                     if ik[engaged, 0] == FRICTION_THEORETICAL:
                         z[engaged, 0] = FT_LOADING  # (Element.engage: its initial state)
+                    elif ik[engaged, 0] == SPRING:
+                        z[engaged, 0] = 0.0  # (its initial state: working)
+                    elif ik[engaged, 0] == TREE:
+                        tree_engage(pf, engaged, z)
                     else:
                         friction_real_engage(pf, engaged, 0, z, 0)
                     code = SLACK_CLOSED_BUFF if col == 0 else SLACK_CLOSED_DRAFT
@@ -729,7 +746,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
             g = out[7]
             steps += 1
             h *= min(grow, 1.0)  # the error estimate was of a step that ran past the event in the old mode
-            if _any_positive(g):
+            if sheared or _any_positive(g):  # (the caller applies a shear-off to the connection, then settles)
                 why = CASCADE
                 break
             dy = out[0]

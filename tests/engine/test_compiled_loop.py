@@ -2,8 +2,9 @@
 for the steps it can take: the same run step for step.
 
 Both runs use the compiled right-hand side; only who drives the steps differs (``Integrator.compiled_loop``).
-The compiled loop takes the steps whose events are all kinks of real friction gears (it resets those
-itself) and hands every other step back, so the events, their times, the peaks with their times, the
+The compiled loop takes the steps whose events it resets itself (real friction gears' kinks, theoretical
+gears' locks, springs and trees of parts that do not lock, the slack of couplings of such gears) and hands
+every other step back, so the events, their times, the peaks with their times, the
 gear travels, the final state and the energy balance must be *identical*, not close: the same arithmetic
 in the same order. The cases reach every way the loop returns (kinks only, a lock or a brake hold handed
 over, a scheduled input change, a cascade after a reset).
@@ -50,16 +51,25 @@ def near_duplicate_passes() -> dict:
     return doc
 
 
+REAL_KINKS = {"reversal", "on_loading", "on_unloading"}
+# name: (scenario, least share of the steps the compiled loop takes, event kinds it must reach)
 CASES = {
-    "aar freight to standstill": (aar_freight(), 0.5),
-    "unlike real gears in series": (unlike_real_gears(), 0.0),  # a series is a tree: every kink handed over
-    "theoretical gears (locks)": (example("freight_emergency_braking.toml", 8.0), 0.0),
-    "real gears, traction notches": (_real_gears_everywhere(traction_then_dynamic_brake()), 0.3),
-    "real gears, shunting impact": (_real_gears_everywhere(example("shunting_impact.toml", 4.0)), 0.3),
-    "brake released as its ramps end": (near_duplicate_passes(), 0.3),
+    "aar freight to standstill": (aar_freight(), 0.5, REAL_KINKS),
+    # a series is a tree: its members' kinks are jumps there (Element.kink), reset by the tree
+    "unlike real gears in series": (unlike_real_gears(), 0.5, REAL_KINKS),
+    "theoretical gears (locks)": (example("freight_emergency_braking.toml", 8.0), 0.0, {"lock"}),
+    "real gears, traction notches": (_real_gears_everywhere(traction_then_dynamic_brake()), 0.3, REAL_KINKS),
+    "real gears, shunting impact": (_real_gears_everywhere(example("shunting_impact.toml", 4.0)), 0.3, REAL_KINKS),
+    "brake released as its ramps end": (near_duplicate_passes(), 0.3, REAL_KINKS),
+    # the crash trees (coupler stack, anticlimber, crumple zones in parallel) reset in the compiled loop;
+    # a shear-off is handed over (the connection set changes), and so are contacts between the units
+    "EN 15227 scenario 1 (crash trees)": (example("en15227_s1_identical_units.toml", 1.5), 0.9,
+                                          {"tube_crush_start", "tube_exhausted", "shear_off", "free_motion",
+                                           "anticlimber_contact", "crumple_crush_start", "crumple_unload",
+                                           "gear_bottoming", "gear_released", "slack_closed_buff"}),
+    "EN 15227 scenario 3 (obstacle)": (example("en15227_s3_15t_obstacle.toml"), 0.9,
+                                       {"tube_crush_start", "gear_bottoming", "slack_closed_buff"}),
 }
-
-
 def test_the_released_brake_case_has_scheduled_times_closer_than_the_tolerance():
     """What the case "brake released as its ramps end" is for: pairs of passive scheduled times closer
     than 1e-12 s, one stop for the Python loop, so one for the compiled loop too (one event each)."""
@@ -72,7 +82,7 @@ def test_the_released_brake_case_has_scheduled_times_closer_than_the_tolerance()
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_the_compiled_loop_takes_the_same_steps(name):
-    doc, min_share = CASES[name]
+    doc, min_share, reached = CASES[name]
     fast, slow = _run(doc, True), _run(doc, False)
     assert fast.status == slow.status == "complete", (fast.reason, slow.reason)
     assert slow.counters["compiled_loop_steps"] == 0
@@ -87,8 +97,7 @@ def test_the_compiled_loop_takes_the_same_steps(name):
     np.testing.assert_array_equal(fast.y, slow.y)
     assert fast.energy == slow.energy
     kinds = {e.kind for e in fast.events}
-    if min_share > 0:
-        assert {"reversal", "on_loading", "on_unloading"} <= kinds, kinds
+    assert reached <= kinds, reached - kinds
     if "lock" in kinds:  # theoretical gears: their locks applied in compiled code (relinked, speeds projected)
         assert fast.counters["locks_in_compiled_loop"] > 0, fast.counters
         assert slow.counters["locks_in_compiled_loop"] == 0

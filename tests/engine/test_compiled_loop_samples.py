@@ -76,7 +76,7 @@ def _same(a, b):
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_a_recorder_gets_the_same_samples_from_the_compiled_loop(name):
-    doc, min_share = CASES[name]
+    doc, min_share, reached = CASES[name]
     fast, got = _recorded(doc, True)
     slow, want = _recorded(doc, False)
     assert fast.status == slow.status == "complete", (fast.reason, slow.reason)
@@ -87,8 +87,8 @@ def test_a_recorder_gets_the_same_samples_from_the_compiled_loop(name):
         assert fast.counters[key] == slow.counters[key], key
     _same(got, want)
     kinds = {item[3] for item in got if item[0] == "event"}
+    assert reached <= kinds, reached - kinds
     if min_share > 0:  # the modes changed inside compiled calls, so the replay had something to do
-        assert {"reversal", "on_loading", "on_unloading"} <= kinds, kinds
         assert sum(item[0] == "sample" for item in got) > fast.counters["steps"]
 
 

@@ -144,6 +144,16 @@ MUTATIONS = (
         Edit("consists/kernel/solver.py", "    rows, bod, sgn, ab = link_band(rk, ri, front, rear, minv)",
              "    ri = ri[::-1].copy()\n    rows, bod, sgn, ab = link_band(rk, ri, front, rear, minv)"),
     ), ("tests/engine/test_compiled_loop.py",)),
+    # since issue 13 the crash elements' and composites' resets are compiled (buffers/tree.py), for both paths
+    Mutation("free_motion_not_flagged", "a coupler that shears off with nothing else carrying does not flag free motion", (
+        Edit("buffers/tree.py", "            z[i, zo + 1] = 1.0  # nothing else carries", "            pass  # nothing else carries"),
+    ), ("tests/engine/test_compiled_loop.py", "tests/crash/test_budget_examples.py")),
+    Mutation("shear_off_energy_kept", "the elastic energy a coupler stack holds at shear-off is not counted as lost", (
+        Edit("crash/coupler_stack.py", "    z[i, zo + 3] = stack_held(pf, i, o, F, True)", "    z[i, zo + 3] = 0.0"),
+    ), ("tests/crash/test_elements.py", "tests/crash/test_budget_examples.py")),
+    Mutation("shear_off_kept_in_compiled_loop", "the compiled loop goes on after a shear-off with the coupler still coupled", (
+        Edit("consists/kernel/solver.py", "            if sheared or _any_positive(g):", "            if _any_positive(g):"),
+    ), ("tests/engine/test_compiled_loop.py",)),
     Mutation("kink_clamp_dropped", "a real friction gear in transition no longer clamped at the loading curve", (
         Edit("buffers/friction_real.py", "fq = max(fu, min(fl + ks * beyond, ln))", "fq = max(fu, ln)"),
     ), ("tests/engine/test_kinks_inside_steps.py", "tests/buffers/test_friction_real.py")),
