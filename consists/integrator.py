@@ -535,6 +535,8 @@ class Integrator:
         schedule = sorted({float(ts) for fe in s.external for ts in fe.schedule_s if 0 < ts < t_end})
         self._schedules = [np.asarray(fe.schedule_s, dtype=float) for fe in s.external]
         ke0 = s.kinetic(y[s.n : 2 * s.n])
+        if s.kernel is not None:
+            s.kernel.cascade_passes[0] = 0
         try:
             dy, aux, g = self._settle(t, y)
             self._sample(y, aux)
@@ -787,6 +789,8 @@ class Integrator:
                       "events": len(self.events), "compiled_loop_steps": self.n_compiled_steps,
                       "kinks_inside_steps": self.n_kinks_in_step,
                       "scheduled_passed_in_compiled_loop": self.n_passed_in_loop,
-                      "locks_in_compiled_loop": self.n_locks_in_loop},
+                      "locks_in_compiled_loop": self.n_locks_in_loop,
+                      "cascade_passes_in_compiled_loop": (int(s.kernel.cascade_passes[0]) if s.kernel is not None
+                                                          else 0)},
             stored_J=stored, dissipated_J=dissipated, external_work_J=Wext.copy(),
         )

@@ -118,6 +118,7 @@ class CompiledSystem:
         self._ev = (np.zeros(cap), np.zeros(cap, dtype=np.int64), np.zeros(cap, dtype=np.int64), np.zeros((cap, 3)))
         self._rec = {}  # the recorder's rows of one advance call, by whether a recorder listens (solver._row)
         self._deltas = (np.zeros(cap, dtype=np.int64), np.zeros((cap, width)), np.zeros(cap, dtype=np.int64))
+        self.cascade_passes = np.zeros(1, dtype=np.int64)  # cascade passes taken in advance, over the run
 
     def _gears_of(self, ok: np.ndarray) -> np.ndarray:
         """The connections whose every gear is an instance in ``ok``."""
@@ -281,9 +282,14 @@ class CompiledSystem:
                     err_scale, opt.rtol,
                     opt.event_tol_s, opt.refine_peaks, kinks_whole, self.gmap, slack_ok, self.buff_inst, self.draft_inst,
                     self.sys.n, self.P, self.D, A, B, C, E, PD, *peaks, ev_t, ev_j, ev_code, ev_v, sample is not None, rec,
-                    ft_ok, opt.lock_speed_tol_mps, self._reset_ok)
+                    ft_ok, opt.lock_speed_tol_mps, self._reset_ok, self.cascade_passes)
         why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, inside, n_pass = r
         events = [(q, self._event(q)) for q in range(n_ev)]
+        # the modes and sides it ended with (a recorder that evaluates the train while the replay hands it a
+        # sample re-syncs the kernel's arrays to that sample's modes)
+        z_end, side_end = (self.z.copy(), self._side.copy()) if n_ev else (None, None)
+        if n_ev:
+            self._synced = None  # the connection set is behind them until the events are applied: sync anew
         try:
             if sample is not None:
                 self._replay(rec, events, sample, log)
@@ -295,8 +301,8 @@ class CompiledSystem:
             if n_ev:  # the modes and sides it changed, back into the connection set (all of them, also when a
                 # logged event stopped the run)
                 for a, b, g in self._zs:
-                    g.z[:] = self.z[a:b, : g.z.shape[1]]
-                np.copyto(conns.side, self._side)
+                    g.z[:] = z_end[a:b, : g.z.shape[1]]
+                np.copyto(conns.side, side_end)
                 for q in np.flatnonzero(np.isin(ev_code[:n_ev], SHEAR_EVENTS)):
                     conns.sheared_off(int(ev_j[q]))  # (advance returned at once: CASCADE)
                 conns.version += 1

@@ -515,11 +515,89 @@ def relink(z, side, ik, front, rear, minv):
     return rk, ri, cb, rows, bod, sgn, ok
 
 
+MAX_CASCADE = 16  # cascade passes at one instant the compiled loop takes before it hands the rest over
+
+
+@njit(cache=True)
+def _reset_guard(q, te, ev, gmap, ik, pf, tx, ty, z, side, buff_inst, draft_inst, tree_tmp, ev_t, ev_j, ev_code, ev_v,
+                 n_ev, rec):
+    """Guard ``q``'s reset at ``te`` (``ev``: the evaluation there), as ``ConnectionSet.reset``: the
+    element's own compiled reset (a tree's at the force the instance carries), or the connection
+    wrapper's slack closing (that side's gear engaged) or opening. Logs event ``n_ev`` (and its mode change
+    for the replay, :func:`_delta`). Returns ``(code, the rigid links change, a coupler sheared off)``."""
+    inst, col = gmap[q, 0], gmap[q, 1]
+    j = _connection_of(q, gmap, ik)
+    relock = False
+    sheared = False
+    if inst >= 0 and ik[inst, 0] == FRICTION_THEORETICAL:
+        code = friction_theoretical_reset(z, inst, 0, col)
+        relock = code == FT_LOCK
+        _delta(rec, n_ev, inst, z, NO_SIDE)
+    elif inst >= 0 and ik[inst, 0] == FRICTION_REAL:
+        code = friction_real_reset(pf, inst, 0, z, 0, col, ev[8][inst], tx, ty)
+        _delta(rec, n_ev, inst, z, NO_SIDE)
+    elif inst >= 0 and ik[inst, 0] == SPRING:
+        code = solid_stop_reset(z, inst, 0)
+        _delta(rec, n_ev, inst, z, NO_SIDE)
+    elif inst >= 0:  # a tree, at the force it carries (ConnectionSet.reset)
+        code = tree_reset(pf, inst, z, col, ev[8][inst], ev[9][inst], ev[11][inst] * ev[1][j], tx, ty, tree_tmp)
+        sheared = code == SHEAR_EVENTS[0] or code == SHEAR_EVENTS[1]
+        _delta(rec, n_ev, inst, z, NO_SIDE)
+    elif side[j] == 0:  # the slack closes: that side's gear engages from its initial state
+        side[j] = 1 if col == 0 else -1
+        engaged = buff_inst[j] if col == 0 else draft_inst[j]
+        if ik[engaged, 0] == FRICTION_THEORETICAL:
+            z[engaged, 0] = FT_LOADING  # (Element.engage: its initial state)
+        elif ik[engaged, 0] == SPRING:
+            z[engaged, 0] = 0.0  # (its initial state: working)
+        elif ik[engaged, 0] == TREE:
+            tree_engage(pf, engaged, z)
+        else:
+            friction_real_engage(pf, engaged, 0, z, 0)
+        code = SLACK_CLOSED_BUFF if col == 0 else SLACK_CLOSED_DRAFT
+        _delta(rec, n_ev, engaged, z, side[j])
+    else:
+        was = buff_inst[j] if side[j] > 0 else draft_inst[j]
+        # a locked gear going slack leaves the rigid links (a locked stroke should not open its slack)
+        relock = was >= 0 and ik[was, 0] == FRICTION_THEORETICAL and z[was, 0] == FT_LOCKED
+        side[j] = 0
+        code = SLACK_OPENED
+        _delta(rec, n_ev, -1, z, 0)
+    ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = te, j, code
+    ev_v[n_ev, 0], ev_v[n_ev, 1], ev_v[n_ev, 2] = ev[1][j], ev[2][j], ev[3][j]
+    return code, relock, sheared
+
+
+@njit(cache=True)
+def _cascade_takes(g, gmap, ik, slack_ok, reset_ok, buff_inst, draft_inst):
+    """Some guard is positive, and every positive one is a reset the compiled loop takes in a cascade: a real
+    friction gear's, a spring's or a tree's without a part that locks (``reset_ok``), or the slack of a
+    coupling (``slack_ok``) without a theoretical gear (whose locks need the rigid links anew)."""
+    any_pos = False
+    for q in range(g.size):
+        if g[q] <= 0:
+            continue
+        any_pos = True
+        if q >= gmap.shape[0]:
+            return False  # an external force's (a brake holds: the mode selection)
+        inst = gmap[q, 0]
+        if inst < 0:
+            j = q // 2
+            if not slack_ok[j]:
+                return False
+            for e in (buff_inst[j], draft_inst[j]):
+                if e >= 0 and ik[e, 0] == FRICTION_THEORETICAL:
+                    return False
+        elif ik[inst, 0] == FRICTION_THEORETICAL or not reset_ok[inst]:
+            return False
+    return any_pos
+
+
 @njit(cache=True, error_model="numpy")
 def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_steps, sc, rtol, event_tol, refine,
             kinks_whole,
             gmap, slack_ok, buff_inst, draft_inst, n, P, D, A, B, C, E, PD, peak_c, t_c, peak_t, t_t, stroke,
-            ev_t, ev_j, ev_code, ev_v, record, rec, ft_ok, lock_tol, reset_ok):
+            ev_t, ev_j, ev_code, ev_v, record, rec, ft_ok, lock_tol, reset_ok, cascade_passes):
     """Steps of ``Integrator.run`` without returning to Python, while every event is a kink of a real
     friction gear (continuous force: ``friction_real`` reversals and returns onto a curve, bottoming),
     the slack of a coupling whose gears are real friction gears (``slack_ok``) closing or opening, or,
@@ -686,48 +764,13 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
             for q in range(nc):
                 if not fired[q]:
                     continue
-                inst, col = gmap[cand[q], 0], gmap[cand[q], 1]
                 j = _connection_of(cand[q], gmap, ik)
                 if done[j]:
-                    continue  # one reset per connection per pass: the cascade check below sees the rest
+                    continue  # one reset per connection per pass (Integrator._settle_modes), the cascade sees the rest
                 done[j] = True
-                if inst >= 0 and ik[inst, 0] == FRICTION_THEORETICAL:
-                    code = friction_theoretical_reset(z, inst, 0, col)
-                    relock = relock or code == FT_LOCK
-                    _delta(rec, n_ev, inst, z, NO_SIDE)
-                elif inst >= 0 and ik[inst, 0] == FRICTION_REAL:
-                    code = friction_real_reset(pf, inst, 0, z, 0, col, oute[8][inst], tx, ty)
-                    _delta(rec, n_ev, inst, z, NO_SIDE)
-                elif inst >= 0 and ik[inst, 0] == SPRING:
-                    code = solid_stop_reset(z, inst, 0)
-                    _delta(rec, n_ev, inst, z, NO_SIDE)
-                elif inst >= 0:  # a tree, at the force it carries (ConnectionSet.reset)
-                    code = tree_reset(pf, inst, z, col, oute[8][inst], oute[9][inst], oute[11][inst] * oute[1][j], tx,
-                                      ty, tree_tmp)
-                    sheared = sheared or code == SHEAR_EVENTS[0] or code == SHEAR_EVENTS[1]
-                    _delta(rec, n_ev, inst, z, NO_SIDE)
-                elif side[j] == 0:  # the slack closes: that side's gear engages from its initial state
-                    side[j] = 1 if col == 0 else -1
-                    engaged = buff_inst[j] if col == 0 else draft_inst[j]
-                    if ik[engaged, 0] == FRICTION_THEORETICAL:
-                        z[engaged, 0] = FT_LOADING  # (Element.engage: its initial state)
-                    elif ik[engaged, 0] == SPRING:
-                        z[engaged, 0] = 0.0  # (its initial state: working)
-                    elif ik[engaged, 0] == TREE:
-                        tree_engage(pf, engaged, z)
-                    else:
-                        friction_real_engage(pf, engaged, 0, z, 0)
-                    code = SLACK_CLOSED_BUFF if col == 0 else SLACK_CLOSED_DRAFT
-                    _delta(rec, n_ev, engaged, z, side[j])
-                else:
-                    was = buff_inst[j] if side[j] > 0 else draft_inst[j]
-                    # a locked gear going slack leaves the rigid links (a locked stroke should not open its slack)
-                    relock = relock or (was >= 0 and ik[was, 0] == FRICTION_THEORETICAL and z[was, 0] == FT_LOCKED)
-                    side[j] = 0
-                    code = SLACK_OPENED
-                    _delta(rec, n_ev, -1, z, 0)
-                ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = te, j, code
-                ev_v[n_ev, 0], ev_v[n_ev, 1], ev_v[n_ev, 2] = oute[1][j], oute[2][j], oute[3][j]
+                code, rl, sh = _reset_guard(cand[q], te, oute, gmap, ik, pf, tx, ty, z, side, buff_inst, draft_inst,
+                                            tree_tmp, ev_t, ev_j, ev_code, ev_v, n_ev, rec)
+                relock, sheared = relock or rl, sheared or sh
                 n_ev += 1
                 if code == 0:
                     return (NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1,
@@ -746,6 +789,31 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
             g = out[7]
             steps += 1
             h *= min(grow, 1.0)  # the error estimate was of a step that ran past the event in the old mode
+            # the cascade at this instant, pass by pass as Integrator._settle_modes, while every positive guard is
+            # one it resets in a cascade (no lock, no mode selection) and the events fit
+            passes_left = MAX_CASCADE
+            while (not sheared and passes_left > 0 and n_ev + g.size <= cap
+                   and _cascade_takes(g, gmap, ik, slack_ok, reset_ok, buff_inst, draft_inst)):
+                done[:] = False
+                for q in range(g.size):
+                    if g[q] <= 0:
+                        continue
+                    j = _connection_of(q, gmap, ik)
+                    if done[j]:
+                        continue
+                    done[j] = True
+                    code, rl, sh = _reset_guard(q, t, out, gmap, ik, pf, tx, ty, z, side, buff_inst, draft_inst,
+                                                tree_tmp, ev_t, ev_j, ev_code, ev_v, n_ev, rec)
+                    sheared = sheared or sh
+                    n_ev += 1
+                    if code == 0:
+                        return (NO_TRANSITION, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1,
+                                straddled, p)
+                out = _evaluate(t, y, P, D, tmp)
+                n_eval += 1
+                g = out[7]
+                passes_left -= 1
+                cascade_passes[0] += 1
             if sheared or _any_positive(g):  # (the caller applies a shear-off to the connection, then settles)
                 why = CASCADE
                 break

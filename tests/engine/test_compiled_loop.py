@@ -101,6 +101,8 @@ def test_the_compiled_loop_takes_the_same_steps(name):
     if "lock" in kinds:  # theoretical gears: their locks applied in compiled code (relinked, speeds projected)
         assert fast.counters["locks_in_compiled_loop"] > 0, fast.counters
         assert slow.counters["locks_in_compiled_loop"] == 0
+    if "gear_compress" in kinds:  # (after a slack closes onto a coupler stack) a cascade settled in compiled code
+        assert fast.counters["cascade_passes_in_compiled_loop"] > 0, fast.counters
     if "brake_signal" in kinds:  # the signal's arrivals (nothing to apply) are stepped through in compiled code
         assert fast.counters["scheduled_passed_in_compiled_loop"] > 0, fast.counters
         assert slow.counters["scheduled_passed_in_compiled_loop"] == 0

@@ -154,6 +154,11 @@ MUTATIONS = (
     Mutation("shear_off_kept_in_compiled_loop", "the compiled loop goes on after a shear-off with the coupler still coupled", (
         Edit("consists/kernel/solver.py", "            if sheared or _any_positive(g):", "            if _any_positive(g):"),
     ), ("tests/engine/test_compiled_loop.py",)),
+    Mutation("cascade_two_resets_per_connection", "a cascade in the compiled loop resets every positive guard of a "
+             "connection in one pass (Python: one per connection)", (
+        Edit("consists/kernel/solver.py", "                    if done[j]:\n                        continue\n                    done[j] = True\n",
+             "                    done[j] = True\n"),
+    ), ("tests/engine/test_compiled_loop.py",)),
     Mutation("kink_clamp_dropped", "a real friction gear in transition no longer clamped at the loading curve", (
         Edit("buffers/friction_real.py", "fq = max(fu, min(fl + ks * beyond, ln))", "fq = max(fu, ln)"),
     ), ("tests/engine/test_kinks_inside_steps.py", "tests/buffers/test_friction_real.py")),
