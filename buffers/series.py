@@ -7,7 +7,8 @@ Equal force, strokes add (docs/physics.md §2): for a total stroke ``u`` the spl
 (state columns of ``z``) and guards; a member in a rigid (locked) mode keeps its stroke, the other
 takes all the motion; both rigid make the composite rigid, with the intersection of their bounds.
 The composition is written once, compiled, in :mod:`buffers.tree` (``series_strokes``, ``tree_force``,
-``series_guards``); this file holds the schema, the states, the resets and the energy.
+``series_guards``, and its reset ``tree_reset``: the member a guard belongs to, at its stroke of the split);
+this file holds the schema, the states and the energy.
 
 Members must be rate independent (force a function of stroke and mode only): with a stroke-rate
 dependent member the split would be a dynamic state of the massless node between the gears, which

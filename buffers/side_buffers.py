@@ -30,7 +30,7 @@ class SideBuffersParams(ElementParams):
 
 
 class SideBuffers(TreeFamily, Element):
-    """The pair's force, guards and rest stroke: ``buffers.tree`` (``n_parallel`` times one buffer)."""
+    """The pair's force, guards, rest stroke and reset: ``buffers.tree`` (``n_parallel`` times one buffer)."""
 
     model = "side_buffers"
     Params = SideBuffersParams

@@ -42,7 +42,7 @@ class AnticlimberParams(ElementParams):
 
 
 class Anticlimber(TreeFamily, Element):
-    """Force, guards (the gap's contact and separation, then the structure's) and rest stroke:
+    """Force, guards (the gap's contact and separation, then the structure's), rest stroke, reset and engage:
     ``buffers.tree``."""
 
     model = "anticlimber"

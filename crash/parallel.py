@@ -6,7 +6,8 @@ All paths see the same stroke and their forces add. Each path keeps its own gap 
 path makes the whole end rigid, its admissible force interval shifted by the forces of the others.
 When the coupler is sheared off and no other path carries force, ``free_motion`` is logged: the
 bodies move freely over the remaining gap (stage 4). Force, guards, rest stroke and bounds are the
-compiled tree's (``buffers.tree``: ``node_force``, ``path_share``, ``node_bounds``).
+compiled tree's (``buffers.tree``: ``node_force``, ``path_share``, ``node_bounds``), and so are its
+reset and engage (``node_reset``, ``node_engage``).
 """
 from __future__ import annotations
 
