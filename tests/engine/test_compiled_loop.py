@@ -155,3 +155,36 @@ def test_v1_theoretical_gear_locks_in_the_compiled_loop():
     assert result.counters["locks_in_compiled_loop"] == 1
     _pair_closed_forms(result, m1, m2, v, kL, kU)
     assert [e.kind for e in result.events].count("lock") == 1
+
+
+def test_a_shear_off_ends_the_compiled_call(monkeypatch):
+    """A coupler that shears off leaves the load path and can no longer pull or couple, a change of the
+    connection set the compiled loop does not make: the call returns at that instant (``CASCADE``), with
+    no event after the shear-off's pass, and Python applies it (``ConnectionSet.sheared_off``) before it
+    settles. Otherwise the loop would go on with the coupler still coupled."""
+    from drawbar.consists.integrator import CASCADE
+    from drawbar.consists.kernel.compiled import CompiledSystem
+
+    calls = []
+    advance = CompiledSystem.advance
+
+    def spy(self, *args, log=None, **kwargs):
+        logged = []
+
+        def log_too(e):
+            logged.append(e)
+            log(e)
+
+        r = advance(self, *args, log=log_too, **kwargs)
+        calls.append((r[0], logged))
+        return r
+
+    monkeypatch.setattr(CompiledSystem, "advance", spy)
+    result = _run(example("en15227_s1_identical_units.toml", 1.5), True)
+    assert result.status == "complete"
+    sheared = [(why, logged) for why, logged in calls if any(e.kind == "shear_off" for e in logged)]
+    assert len(sheared) >= 3  # the case's shear-offs happen inside compiled calls
+    for why, logged in sheared:
+        t_shear = next(e.t for e in logged if e.kind == "shear_off")
+        assert why == CASCADE
+        assert all(e.t == t_shear for e in logged if e.t >= t_shear)
