@@ -152,7 +152,8 @@ MUTATIONS = (
         Edit("crash/coupler_stack.py", "    z[i, zo + 3] = stack_held(pf, i, o, F, True)", "    z[i, zo + 3] = 0.0"),
     ), ("tests/crash/test_elements.py", "tests/crash/test_budget_examples.py")),
     Mutation("shear_off_kept_in_compiled_loop", "the compiled loop goes on after a shear-off with the coupler still coupled", (
-        Edit("consists/kernel/solver.py", "            if sheared or _any_positive(g):", "            if _any_positive(g):"),
+        Edit("consists/kernel/solver.py", "        sheared = code == SHEAR_EVENTS[0] or code == SHEAR_EVENTS[1]\n",
+             "        sheared = False\n"),
     ), ("tests/engine/test_compiled_loop.py",)),
     Mutation("cascade_two_resets_per_connection", "a cascade in the compiled loop resets every positive guard of a "
              "connection in one pass (Python: one per connection)", (
