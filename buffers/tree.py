@@ -654,6 +654,36 @@ def tree_guards(pf, i, z, u, w, f, g, go, ng, active, tx, ty, scratch):
 
 
 @njit(cache=True)
+def tree_force_guards(pf, i, z, u, w, g, go, ng, active, tx, ty, scratch):
+    """:func:`tree_force` (clamped at 0) and :func:`tree_guards` of an instance that is never rigid and whose
+    force does not depend on the stroke rate, each path's force computed once for both (not a series: its
+    split: the two calls). The same numbers: without a rigid path a parallel's share of a path is that path's
+    force."""
+    if pf[i, 0] == SERIES:
+        f = max(tree_force(pf, i, z, u, w, tx, ty, scratch), 0.0)
+        tree_guards(pf, i, z, u, w, f, g, go, ng, active, tx, ty, scratch)
+        return f
+    for c in range(ng):
+        g[go + c] = NEVER
+    if pf[i, 0] != PARALLEL:
+        f = max(part_force(pf, i, ROOT, z, ROOT, u, w, tx, ty, scratch), 0.0)
+        if active:
+            part_guards(pf, i, ROOT, z, ROOT, u, w, f, g, go, tx, ty)
+        return f
+    if active and z[i, 1] > 0:
+        g[go] = 1.0  # pending free-motion event
+    f = 0.0
+    for k in range(int(pf[i, 1])):
+        b = 2 + 3 * k
+        ob, zb, gk = int(pf[i, b]), int(pf[i, b + 1]), int(pf[i, b + 2])
+        fk = part_force(pf, i, ob, z, zb, u, w, tx, ty, scratch)
+        f = f + fk
+        if active:
+            part_guards(pf, i, ob, z, zb, u, w, fk, g, go + gk, tx, ty)
+    return max(f, 0.0)
+
+
+@njit(cache=True)
 def series_code(pf, i, z):
     """A series' mode code for logs, ``z[i, 0]``."""
     oa, za = _member(pf, i, MEMBER_A)

@@ -5,8 +5,8 @@ tree with more guards than the event location's buffer holds); the run then take
 which calls the same models from Python. Layout:
 
 * instances of every element group, in the connection set's group order: ``ik`` (kind, connection,
-  role, first flat guard, then four columns of the kind: for a tree its guard count and whether it has a
-  part that can lock, else zeros), ``pf`` (each instance's own block, ``block``: kind code first, see
+  role, first flat guard, then four columns of the kind: for a tree its guard count, whether it has a
+  part that can lock and whether its force is independent of the stroke rate, else zeros), ``pf`` (each instance's own block, ``block``: kind code first, see
   :mod:`buffers.tree`), curve tables concatenated in ``tx``/``ty``;
 * connections: ``front``, ``rear``, initial stroke offset ``x0d``, ``scale`` (units in series),
   ``off_c``, ``has_buff``;
@@ -53,9 +53,11 @@ def _lowered(e, tabs: FlatTables):
         return None
     pf = e.blocks(tabs)
     ik = np.zeros((e.n, 4), dtype=np.int64)
-    if kind == TREE:  # its guard count, and whether it has a part that locks (rhs asks only those)
+    if kind == TREE:  # its guard count, whether it has a part that locks (rhs asks only those), and whether
+        # its force is independent of the stroke rate (rhs then computes its guards with its force)
         ik[:, 0] = e.n_guards
         ik[:, 1] = e.can_lock()
+        ik[:, 2] = [type(e).is_rate_independent(p) for p in e.params]
     return kind, pf, ik
 
 

@@ -24,7 +24,7 @@ from drawbar.consists.forces.pneumatic import (brake_capacity, brake_force, brak
 from drawbar.consists.forces.resistance import running_resistance
 from drawbar.consists.forces.traction import tractive_effort
 
-from drawbar.buffers.tree import tree_bounds, tree_force, tree_guards, tree_rest, tree_rigid
+from drawbar.buffers.tree import tree_bounds, tree_force, tree_force_guards, tree_guards, tree_rest, tree_rigid
 
 from .elements import (FRICTION_REAL, FRICTION_THEORETICAL, FT_LOCKED, NEVER, SPRING, TREE, friction_real,
                        friction_theoretical, friction_theoretical_bounds, spring)
@@ -166,7 +166,9 @@ def evaluate_into(t, y, P, D, out, tmp):
             rest_d[j] = rest
         # _instance and _rest written out: calling them here makes this loop about 2x slower (measured,
         # PB1: 11 -> 23 us per evaluation)
-        if kind == TREE:  # (its guards after the constraint solve, below: a rigid tree's need its force)
+        if kind == TREE and ik[i, 5] == 0 and ik[i, 6] != 0:  # never rigid, rate independent: its guards now
+            f = tree_force_guards(pf, i, z, u, w, g, ik[i, 3], ik[i, 4], a_, tx, ty, scratch)
+        elif kind == TREE:  # (its guards after the constraint solve, below: a rigid tree's need its force)
             f = max(tree_force(pf, i, z, u, w, tx, ty, scratch), 0.0)
         elif kind == FRICTION_REAL:
             f = max(friction_real(pf, i, 0, z, 0, u, w, tx, ty, g, ik[i, 3], a_), 0.0)
@@ -270,7 +272,7 @@ def evaluate_into(t, y, P, D, out, tmp):
     for i in range(ni):
         j = ik[i, 1]
         locked = act[i] and rigid[j]
-        if ik[i, 0] == TREE:
+        if ik[i, 0] == TREE and (ik[i, 5] != 0 or ik[i, 6] == 0):  # (the others' with their force, above)
             tree_guards(pf, i, z, iu[i], iw[i], sg[i] * S[j] if locked else fi[i], g, ik[i, 3], ik[i, 4], act[i], tx, ty,
                         scratch)
         elif locked:
