@@ -81,7 +81,8 @@ for _kinds in (_friction_real.EVENT_KINDS, SOLID_STOP_EVENTS, _screw_coupling.EV
                deformation_tube.EVENT_KINDS, shear_off.EVENT_KINDS,
                {AC_CONTACT_EVENT: "anticlimber_contact", AC_SEPARATION_EVENT: "anticlimber_separation",
                 FREE_MOTION: "free_motion"}):
-    assert not set(_kinds) & set(EVENT_KINDS), "two models share an event code"
+    if set(_kinds) & set(EVENT_KINDS):
+        raise ValueError(f"two models share the event codes {sorted(set(_kinds) & set(EVENT_KINDS))}")
     EVENT_KINDS.update(_kinds)
 SHEAR_EVENTS = (coupler_stack.SHEAR_OFF, shear_off.SHEARED_OFF)  # a coupler leaves the load path
 # offsets and member numbers passed as typed integers, not literals: numba compiles a function once more

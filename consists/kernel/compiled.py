@@ -106,11 +106,10 @@ class CompiledSystem:
         # the instances whose resets advance applies itself (with the theoretical gears where it may lock
         # them): real friction gears, springs, and trees with no part that locks (solver.advance)
         kind = ik[:, 0]
-        self._reset_ok = ((kind == FRICTION_REAL) | (kind == SPRING)
-                          | ((kind == TREE) & (ik[:, 5] == 0))) if ik.size else np.zeros(0, dtype=bool)
-        self._reset_ok_ft = self._reset_ok | (kind == FRICTION_THEORETICAL) if ik.size else self._reset_ok
-        self._slack_gears = {ft: self._gears_of(mask) for ft, mask in ((False, self._reset_ok),
-                                                                       (True, self._reset_ok_ft))}
+        self._reset_ok = (kind == FRICTION_REAL) | (kind == SPRING) | ((kind == TREE) & (ik[:, 5] == 0))
+        # the couplings whose slack it applies: every gear such, or a theoretical one where it may lock them
+        self._slack_gears = {False: self._gears_of(self._reset_ok),
+                             True: self._gears_of(self._reset_ok | (kind == FRICTION_THEORETICAL))}
         # scratch of the evaluations and steps called from Python (their results are always new arrays)
         self._tmp, self._stage = scratch(P), outputs(P)
         self._yi = np.empty(P[2])  # (P[2]: the state size)
@@ -122,10 +121,8 @@ class CompiledSystem:
 
     def _gears_of(self, ok: np.ndarray) -> np.ndarray:
         """The connections whose every gear is an instance in ``ok``."""
-        out = np.ones(self.sys.m, dtype=bool)
-        for inst in (self.buff_inst, self.draft_inst):
-            out &= (inst < 0) | ok[np.maximum(inst, 0)] if ok.size else inst < 0
-        return out
+        ok = np.append(ok, True)  # (index -1: no gear on that side)
+        return ok[self.buff_inst] & ok[self.draft_inst]
 
     def sync(self) -> None:
         """Copy the mode states (changed by the reference resets) into the kernel's arrays."""
@@ -258,7 +255,8 @@ class CompiledSystem:
     def advance(self, t, y, dy, aux, h, t_stop, t_end, opt, err_scale, peaks, kinks_whole=True, max_steps=2000,
                 passes=(), pass_owner=(), log=None, sample=None):
         """Steps in compiled code while every event is one it applies itself (``solver.advance``: real friction
-        gears' kinks, theoretical gears' locks, the slack of couplings of such gears, passive scheduled times):
+        gears' kinks, theoretical gears' locks, springs' and trees' events where no part locks, the slack of
+        couplings of such gears, the cascades of these, passive scheduled times):
         ``(why, t, y, dy, aux, h, steps, rejected, evaluations, step, kinks kept inside steps, passes, locks)`` with
         ``step`` the ``(y1, K, err, aux1)`` of a step handed over to the caller (``why == HANDOVER``), else
         None. Its events go to ``log`` (one call each, in order); with ``sample`` (a recorder listens), the
@@ -307,7 +305,9 @@ class CompiledSystem:
                     conns.sheared_off(int(ev_j[q]))  # (advance returned at once: CASCADE)
                 conns.version += 1
         if why == NO_TRANSITION:
-            raise RuntimeError(f"friction_real: a guard fired that its mode has no transition for, at t = {t:.9f} s")
+            j = int(ev_j[n_ev - 1]) if n_ev else -1
+            raise RuntimeError(f"{conns.names[j] if j >= 0 else 'an element'}: a guard fired that its mode has no "
+                               f"transition for (or a lock joined two fixed bodies), at t = {t:.9f} s")
         if why == LOCK_SPEED:  # as Integrator._check_lock_entry says it
             from drawbar.consists.integrator import SimulationError
 

@@ -11,15 +11,12 @@ from numba import njit
 
 from drawbar.consists import integrator as _ref
 
-from drawbar.buffers.friction_real import FRICTION_REAL, friction_real_engage, friction_real_kink, friction_real_reset
+from drawbar.buffers.friction_real import FRICTION_REAL, friction_real_kink, friction_real_reset
 from drawbar.buffers.friction_theoretical import FRICTION_THEORETICAL, LOCK as FT_LOCK, LOCKED as FT_LOCKED
 from drawbar.buffers.friction_theoretical import LOADING as FT_LOADING, UNLOADING as FT_UNLOADING
-from drawbar.buffers.friction_theoretical import friction_theoretical_reset
-from drawbar.buffers.base import solid_stop_reset
 from drawbar.buffers.tree import SHEAR_EVENTS, tree_engage, tree_reset
 from drawbar.consists.constraints import band_cholesky, chain_rows, link_band, project_speeds
 
-from .elements import SPRING, TREE
 from .rhs import connection_force, evaluate_into, guard_values, outputs, scratch
 
 A = np.zeros((6, 6))
@@ -529,31 +526,15 @@ def _reset_guard(q, te, ev, gmap, ik, pf, tx, ty, z, side, buff_inst, draft_inst
     j = _connection_of(q, gmap, ik)
     relock = False
     sheared = False
-    if inst >= 0 and ik[inst, 0] == FRICTION_THEORETICAL:
-        code = friction_theoretical_reset(z, inst, 0, col)
-        relock = code == FT_LOCK
-        _delta(rec, n_ev, inst, z, NO_SIDE)
-    elif inst >= 0 and ik[inst, 0] == FRICTION_REAL:
-        code = friction_real_reset(pf, inst, 0, z, 0, col, ev[8][inst], tx, ty)
-        _delta(rec, n_ev, inst, z, NO_SIDE)
-    elif inst >= 0 and ik[inst, 0] == SPRING:
-        code = solid_stop_reset(z, inst, 0)
-        _delta(rec, n_ev, inst, z, NO_SIDE)
-    elif inst >= 0:  # a tree, at the force it carries (ConnectionSet.reset)
+    if inst >= 0:  # every element's own compiled reset, through the tree (a leaf root is a lone leaf)
         code = tree_reset(pf, inst, z, col, ev[8][inst], ev[9][inst], ev[11][inst] * ev[1][j], tx, ty, tree_tmp)
+        relock = code == FT_LOCK
         sheared = code == SHEAR_EVENTS[0] or code == SHEAR_EVENTS[1]
         _delta(rec, n_ev, inst, z, NO_SIDE)
-    elif side[j] == 0:  # the slack closes: that side's gear engages from its initial state
+    elif side[j] == 0:  # the slack closes: that side's gear engages from its initial state (its own engage)
         side[j] = 1 if col == 0 else -1
         engaged = buff_inst[j] if col == 0 else draft_inst[j]
-        if ik[engaged, 0] == FRICTION_THEORETICAL:
-            z[engaged, 0] = FT_LOADING  # (Element.engage: its initial state)
-        elif ik[engaged, 0] == SPRING:
-            z[engaged, 0] = 0.0  # (its initial state: working)
-        elif ik[engaged, 0] == TREE:
-            tree_engage(pf, engaged, z)
-        else:
-            friction_real_engage(pf, engaged, 0, z, 0)
+        tree_engage(pf, engaged, z)
         code = SLACK_CLOSED_BUFF if col == 0 else SLACK_CLOSED_DRAFT
         _delta(rec, n_ev, engaged, z, side[j])
     else:
@@ -606,10 +587,13 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
     the rigid links are rebuilt (:func:`relink`), the relative speeds across them removed
     (``consists.constraints.project_speeds``) and the train evaluated there, as ``Integrator._settle_modes`` does; a
     gear locking faster than ``lock_tol`` returns ``LOCK_SPEED`` (``h``: that stroke rate, the last
-    value: the connection). The unlocks are mode selections: handed over.
+    value: the connection). The unlocks are mode selections: handed over. It also takes the events of
+    springs and of trees without a part that locks (``reset_ok``) and the slack of couplings of such gears;
+    a shear-off returns ``CASCADE`` at once (the connection set changes).
     Each step: Dormand-Prince step and error control, flip peaks, peak tracking; at an event: location,
-    the reset (``buffers.friction_real.friction_real_reset``; the connection wrapper's side, the gear
-    engaged from its initial state), one evaluation at the event.
+    the reset (:func:`_reset_guard`: the element's own compiled reset through ``buffers.tree.tree_reset``;
+    the connection wrapper's side, the gear engaged from its initial state), one evaluation at the event,
+    then the cascade there, pass by pass, while :func:`_cascade_takes` (``cascade_passes``: counted).
 
     ``passes``: the passive scheduled times before ``t_stop`` (``ExternalForce.schedule_is_passive``, of
     the external force ``pass_owner``), in order: a step ends exactly at each, which is then logged
@@ -627,7 +611,8 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
     change, settles and samples), ``YIELD`` after ``max_steps`` steps or with a full event buffer,
     ``HANDOVER`` when the step just taken (``y1, K, err``) has an event of another kind or a non-finite
     state (the caller goes on with it as with its own step), ``CASCADE`` when a guard is positive after
-    a reset (the caller settles at ``t``, then samples), ``NO_TRANSITION`` (a guard fired that its mode
+    a reset that the loop does not settle itself, or after a shear-off (the caller settles at ``t``, then
+    samples), ``NO_TRANSITION`` (a guard fired that its mode
     has no transition for: a model error)."""
     ik, pf, tx, ty = P[4], P[5], P[6], P[7]
     z, side = D[0], D[1]
