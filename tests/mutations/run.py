@@ -95,8 +95,8 @@ MUTATIONS = (
         Edit("consists/system.py", "c = c + np.where(np.isin(ks, stops_here), fe.eps[ks], 0.0)", "c = c"),
     ), ("tests/cases/test_braking_closed_form.py",)),
     Mutation("flip_peak_wrong_side", "a flip's peak sample reads the buffer side's element on the draft side too", (
-        Edit("consists/kernel/rhs.py", "i = buff_inst[j] if s > 0 else draft_inst[j]\n    if i < 0:\n        return 0.0, d",
-             "i = buff_inst[j]\n    if i < 0:\n        return 0.0, d"),
+        Edit("consists/kernel/rhs.py", "i = buff_inst[j] if s > 0 else draft_inst[j]\n    off = off_c[j]",
+             "i = buff_inst[j]\n    off = off_c[j]"),
     ), ("tests/engine/test_peak_samples.py", "tests/engine/test_verification.py")),
     Mutation("flip_peak_time_at_step_start", "a flip's peak is dated at the start of its step (compiled path)", (
         Edit("consists/kernel/solver.py", "        tq = t0 + th[q] * h\n", "        tq = t0 + 0.0 * th[q] * h\n"),
@@ -104,9 +104,10 @@ MUTATIONS = (
     Mutation("solid_release_while_compressing", "a solid theoretical friction gear released while compressing", (
         Edit("buffers/friction_theoretical.py", "g0 = min(T - u, -w - W_EPS_MPS)", "g0 = T - u"),
     ), ("tests/engine/test_connections.py",)),
-    Mutation("kink_reset_wrong_guard", "the compiled loop resets a real friction gear as if its guard 0 fired", (
-        Edit("consists/kernel/solver.py", "code = friction_real_reset(pf, inst, 0, z, 0, col, oute[8][inst], tx, ty)",
-             "code = friction_real_reset(pf, inst, 0, z, 0, 0, oute[8][inst], tx, ty)"),
+    Mutation("kink_reset_wrong_guard", "the compiled loop resets an element (a real friction gear's kink among them) as "
+             "if its guard 0 fired", (
+        Edit("consists/kernel/solver.py", "code = tree_reset(pf, inst, z, col, ev[8][inst],",
+             "code = tree_reset(pf, inst, z, 0, ev[8][inst],"),
     ), ("tests/engine/test_compiled_loop.py", "tests/engine/test_verification.py")),
     Mutation("kink_logged_at_step_end", "a kink kept inside a step is logged at the step's end, not at its instant", (
         Edit("consists/kernel/solver.py", "ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = te, conn[q], codes[q]",
