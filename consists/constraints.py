@@ -33,7 +33,6 @@ singular: of all the admissible splits, the one that changes the forces least.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
 
 from drawbar.buffers.jit import njit
 
@@ -153,11 +152,41 @@ class Links:
         return out
 
     def matvec(self, ab, x):
-        y = ab[0] * x
-        for k in range(1, ab.shape[0]):
-            y[k:] += ab[k, :-k] * x[:-k]
-            y[:-k] += ab[k, :-k] * x[k:]
-        return y
+        return band_matvec(ab, np.asarray(x, dtype=float))
+
+
+@njit(cache=True)
+def band_matvec(ab, x):
+    """``A x`` for a symmetric ``A`` in lower band storage (``ab[k, j] = A[j + k, j]``)."""
+    nr = x.size
+    y = np.empty(nr)
+    for i in range(nr):
+        y[i] = ab[0, i] * x[i]
+    for k in range(1, ab.shape[0]):
+        for i in range(k, nr):
+            y[i] += ab[k, i - k] * x[i - k]
+        for i in range(nr - k):
+            y[i] += ab[k, i] * x[i + k]
+    return y
+
+
+@njit(cache=True)
+def free_accelerations(F, S, front, rear, minv):
+    """``M^-1 (F - T^T S)``: the bodies' accelerations under the external forces ``F`` and the connection
+    forces ``S`` (a connection in compression pushes its front body forward and its rear body back), the
+    links' right-hand side before any of them holds (``TrainSystem.select_links`` and the compiled loop's
+    selection at an unlock, :func:`consists.kernel.solver.unlock_selection`)."""
+    n = F.size
+    on_front = np.zeros(n)
+    on_rear = np.zeros(n)
+    for j in range(S.size):
+        on_front[front[j]] += S[j]
+    for j in range(S.size):
+        on_rear[rear[j]] += S[j]
+    a = np.empty(n)
+    for i in range(n):
+        a[i] = minv[i] * (F[i] + (on_front[i] - on_rear[i]))
+    return a
 
 
 @njit(cache=True)
@@ -254,61 +283,130 @@ def spanning_links(n: int, fixed: np.ndarray, rigid_conns, held_bodies, front, r
     return np.array(sorted(tree), dtype=np.int64), np.array(sorted(cycle), dtype=np.int64)
 
 
-def _bound_tolerances(lo: np.ndarray, hi: np.ndarray):
-    """How close to a bound a force counts as at it (a guard fires at any excess over the bound)."""
-    return (np.where(np.isfinite(lo), 1e-10 * np.abs(lo) + 1e-6, 0.0),
-            np.where(np.isfinite(hi), 1e-10 * np.abs(hi) + 1e-6, 0.0))
+@njit(cache=True, inline="always")
+def _at_bound(trial, lo, hi, fixed):
+    """The side of each link for a trial force: -1 at (or within round-off of) its lower bound, +1 at its
+    upper one (an empty interval, ``fixed``: a brake not applied, at its bound), else 0. A guard fires at
+    any excess over a bound, so a force within ``1e-10 |bound| + 1e-6`` N of it counts as at it."""
+    nr = trial.size
+    side = np.empty(nr, dtype=np.int64)
+    for q in range(nr):
+        tol_lo = 1e-10 * abs(lo[q]) + 1e-6 if np.isfinite(lo[q]) else 0.0
+        tol_hi = 1e-10 * abs(hi[q]) + 1e-6 if np.isfinite(hi[q]) else 0.0
+        if fixed[q]:
+            side[q] = 1
+        elif trial[q] <= lo[q] + tol_lo:
+            side[q] = -1
+        elif trial[q] >= hi[q] - tol_hi:
+            side[q] = 1
+        else:
+            side[q] = 0
+    return side
 
 
-def select_modes(L: Links, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, ref: np.ndarray,
-                 prox: float = 1e-7, max_iter: int = 60):
-    """Solve the box LCP of the module docstring for the links ``L``: ``lam`` in ``[lo, hi]``, and the
-    side of each link (-1 at ``lo``, 0 inside, +1 at ``hi``). ``ref``: the forces before the event (the
-    proximal centre). Each iteration is one banded solve: the links at a bound get identity rows."""
+@njit(cache=True)
+def select_modes_band(ab, b, lo, hi, ref, prox, max_iter):
+    """The box LCP of the module docstring for links with ``A`` in band storage ``ab``: ``(lam, side,
+    converged)``, ``side`` -1 at ``lo``, 0 inside, +1 at ``hi``; ``ref`` the forces before the event (the
+    proximal centre, weight ``prox`` of the diagonal). Each iteration is one banded factor and solve: the
+    links at a bound get identity rows. Not converged after ``max_iter`` iterations (the active set
+    cycles, rare): the caller solves it otherwise. Written once, compiled: :func:`select_modes` (the
+    Python loop's selection) and the compiled loop's unlocks."""
     nr = b.size
-    d = L.ab[0]
-    eps = prox * d
-    Q = L.ab.copy()
-    Q[0] += eps
-    c = b + eps * ref
-    lam = np.clip(ref, lo, hi)
+    bw = ab.shape[0] - 1
+    d = ab[0].copy()
+    Q = ab.copy()
+    c = np.empty(nr)
+    lam = np.empty(nr)
+    fixed = np.empty(nr, dtype=np.bool_)
+    for q in range(nr):
+        eps = prox * d[q]
+        Q[0, q] += eps
+        c[q] = b[q] + eps * ref[q]
+        lam[q] = min(max(ref[q], lo[q]), hi[q])
+        fixed[q] = lo[q] >= hi[q]
     side = np.full(nr, 2, dtype=np.int64)  # no set yet
-    tol_lo, tol_hi = _bound_tolerances(lo, hi)
-    fixed = lo >= hi  # an empty interval (a brake not applied): at its bound
+    QF = np.empty_like(Q)
+    lamB = np.empty(nr)
+    trial = np.empty(nr)
     for _ in range(max_iter):
-        grad = L.matvec(Q, lam) - c
-        trial = lam - grad / d
-        # a force within round-off of its bound counts as at it (a guard fires at any excess)
-        new = np.where(trial <= lo + tol_lo, -1, np.where(trial >= hi - tol_hi, 1, 0))
-        new = np.where(fixed, 1, new)
-        if np.array_equal(new, side):
-            return lam, side
+        grad = band_matvec(Q, lam)
+        for q in range(nr):
+            trial[q] = lam[q] - (grad[q] - c[q]) / d[q]
+        new = _at_bound(trial, lo, hi, fixed)
+        same = True
+        n_free = 0
+        for q in range(nr):
+            same = same and new[q] == side[q]
+            if new[q] == 0:
+                n_free += 1
+        if same:
+            return lam, side, True
         side = new
-        lam = np.where(side < 0, lo, np.where(side > 0, hi, 0.0))
-        F = side == 0
-        if F.any():
-            lamB = np.where(F, 0.0, lam)
-            rhs = np.where(F, c - L.matvec(Q, lamB), lamB)
-            QF = Q.copy()  # identity rows and columns for the links at a bound
-            QF[0] = np.where(F, Q[0], 1.0)
-            for k in range(1, Q.shape[0]):
-                QF[k, :-k] = np.where(F[:-k] & F[k:], Q[k, :-k], 0.0)
-            lam = sla.solveh_banded(QF, rhs, lower=True)
-            lam = np.where(F, lam, lamB)
-    # the active-set iteration cycles (rare): a bounded least-squares solve, exact
-    return _bvls(L, b, lo, hi, ref, eps)
+        for q in range(nr):
+            lam[q] = lo[q] if side[q] < 0 else (hi[q] if side[q] > 0 else 0.0)
+        if n_free > 0:
+            for q in range(nr):
+                lamB[q] = 0.0 if side[q] == 0 else lam[q]
+            rhs = band_matvec(Q, lamB)
+            for q in range(nr):
+                rhs[q] = c[q] - rhs[q] if side[q] == 0 else lamB[q]
+                QF[0, q] = Q[0, q] if side[q] == 0 else 1.0
+            for k in range(1, bw + 1):  # identity rows and columns for the links at a bound
+                for q in range(nr):
+                    QF[k, q] = Q[k, q] if q + k < nr and side[q] == 0 and side[q + k] == 0 else 0.0
+            cf, ok = band_cholesky(QF)
+            if not ok:
+                return lam, side, False
+            band_solve(cf, rhs)
+            for q in range(nr):
+                lam[q] = rhs[q] if side[q] == 0 else lamB[q]
+    return lam, side, False
+
+
+@njit(cache=True)
+def link_selection(kind, idx, front, rear, minv, a_free, lo, hi, ref, prox, max_iter):
+    """The mode selection over the links ``(kind, idx)`` (chain order, :func:`chain_rows`) for the free
+    accelerations ``a_free`` (:func:`free_accelerations`): ``A`` and ``b = T_R a_free`` (:func:`link_band`),
+    then :func:`select_modes_band`. Returns ``(lam, side, acc, converged)``, ``acc = b - A lam`` the links'
+    relative accelerations."""
+    rows, bod, sgn, ab = link_band(kind, idx, front, rear, minv)
+    b = np.zeros(kind.size)
+    for e in range(rows.size):
+        b[rows[e]] += sgn[e] * a_free[bod[e]]
+    lam, side, ok = select_modes_band(ab, b, lo, hi, ref, prox, max_iter)
+    acc = b - band_matvec(ab, lam)
+    return lam, side, acc, ok
+
+
+PROX = 1e-7  # the proximal weight, a fraction of each link's diagonal
+MAX_ITER = 60  # active-set iterations before the bounded least-squares solve
+
+
+def select_modes(kind, idx, front, rear, minv, a_free, lo, hi, ref, prox: float = PROX, max_iter: int = MAX_ITER):
+    """Solve the box LCP of the module docstring for the links ``(kind, idx)`` (chain order): ``lam`` in
+    ``[lo, hi]``, the side of each link (-1 at ``lo``, 0 inside, +1 at ``hi``) and the links' relative
+    accelerations. ``ref``: the forces before the event (the proximal centre). :func:`link_selection`,
+    and where its iteration cycles a bounded least-squares solve."""
+    args = [np.ascontiguousarray(a, dtype=float) for a in (a_free, lo, hi, ref)]
+    lam, side, acc, ok = link_selection(kind, idx, front, rear, minv, *args, float(prox), int(max_iter))
+    if ok:
+        return lam, side, acc
+    L = Links(kind, idx, front, rear, minv, minv.size)
+    b = L.apply(args[0])
+    lam, side = _bvls(L, b, args[1], args[2], args[3], prox * L.ab[0])
+    return lam, side, b - L.matvec(L.ab, lam)
 
 
 def select_modes_diagonal(d: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, ref: np.ndarray,
-                          prox: float = 1e-7):
+                          prox: float = PROX):
     """:func:`select_modes` for links that share no body (ground links of bodies with no locked
     connection between them): ``A`` is the diagonal ``d``, so each link is its own one-row box LCP,
     solved in closed form (the same proximal term and bound tolerances)."""
     eps = prox * d
     lam = (b + eps * ref) / (d + eps)
-    tol_lo, tol_hi = _bound_tolerances(lo, hi)
-    side = np.where(lam <= lo + tol_lo, -1, np.where(lam >= hi - tol_hi, 1, 0))
-    side = np.where(lo >= hi, 1, side).astype(np.int64)
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    side = _at_bound(lam, lo, hi, lo >= hi)
     return np.where(side < 0, lo, np.where(side > 0, hi, lam)), side
 
 

@@ -18,7 +18,7 @@ import scipy.linalg as sla
 
 from drawbar.buffers.connection import ConnectionSet, ConnectionSpec
 
-from .constraints import (BODY, CONN, Links, RigidSolve, chain_rows, project_speeds, select_modes,
+from .constraints import (BODY, CONN, RigidSolve, chain_rows, free_accelerations, project_speeds, select_modes,
                           select_modes_diagonal, spanning_links)
 
 
@@ -422,7 +422,7 @@ class TrainSystem:
         cap = np.concatenate(cap) if cap else np.zeros(0)
         bref = np.concatenate(bref) if bref else np.zeros(0)
         static = {body: (fe, k) for fe, k, body in stand}
-        a_free = self.minv * (F + self.body_forces(S_comp))
+        a_free = free_accelerations(F, S_comp, self.front, self.rear, self.minv)
         if conns.size == 0 and np.unique(bodies).size == bodies.size:  # ground links, one per body: diagonal
             order = np.argsort(bodies, kind="stable")
             idx = bodies[order]
@@ -432,8 +432,6 @@ class TrainSystem:
             kind = np.full(idx.size, BODY, dtype=np.int64)
             return LinkSelection(kind, idx, lam, side, b - d * lam, lo, hi, aux.S.copy(), static)
         kind, idx = chain_rows(self.front, self.rear, conns, bodies)
-        L = Links(kind, idx, self.front, self.rear, self.minv, self.n)
-        b = L.apply(a_free)
         is_c = kind == CONN
         pos = {int(bd): q for q, bd in enumerate(bodies)}
         lo, hi, ref = np.empty(kind.size), np.empty(kind.size), np.empty(kind.size)
@@ -441,8 +439,7 @@ class TrainSystem:
         lo[is_c], hi[is_c], ref[is_c] = aux.lo[c_idx], aux.hi[c_idx], aux.S[c_idx]
         bq = np.array([pos[int(i)] for i in idx[~is_c]], dtype=np.int64)
         lo[~is_c], hi[~is_c], ref[~is_c] = -cap[bq], cap[bq], bref[bq]
-        lam, side = select_modes(L, b, lo, hi, ref)
-        acc = b - L.matvec(L.ab, lam)
+        lam, side, acc = select_modes(kind, idx, self.front, self.rear, self.minv, a_free, lo, hi, ref)
         S = aux.S.copy()
         S[idx[is_c]] = lam[is_c]
         return LinkSelection(kind, idx, lam, side, acc, lo, hi, S, static)
