@@ -9,7 +9,8 @@ import numpy as np
 
 from drawbar.consists.system import Aux, TrainSystem
 
-from drawbar.buffers.friction_theoretical import LOCK as FT_LOCK
+from drawbar.buffers.friction_theoretical import LOCK as FT_LOCK, UNLOCK_LOADING as FT_UNLOCK_LOADING
+from drawbar.buffers.friction_theoretical import UNLOCK_UNLOADING as FT_UNLOCK_UNLOADING
 from drawbar.buffers.tree import EVENT_KINDS as TREE_EVENTS
 from drawbar.buffers.tree import SHEAR_EVENTS
 from drawbar.consists.recorder import Event
@@ -255,9 +256,9 @@ class CompiledSystem:
     def advance(self, t, y, dy, aux, h, t_stop, t_end, opt, err_scale, peaks, kinks_whole=True, max_steps=2000,
                 passes=(), pass_owner=(), log=None, sample=None):
         """Steps in compiled code while every event is one it applies itself (``solver.advance``: real friction
-        gears' kinks, theoretical gears' locks, springs' and trees' events where no part locks, the slack of
+        gears' kinks, theoretical gears' locks and unlocks, springs' and trees' events where no part locks, the slack of
         couplings of such gears, the cascades of these, passive scheduled times):
-        ``(why, t, y, dy, aux, h, steps, rejected, evaluations, step, kinks kept inside steps, passes, locks)`` with
+        ``(why, t, y, dy, aux, h, steps, rejected, evaluations, step, kinks kept inside steps, passes, (locks, unlocks))`` with
         ``step`` the ``(y1, K, err, aux1)`` of a step handed over to the caller (``why == HANDOVER``), else
         None. Its events go to ``log`` (one call each, in order); with ``sample`` (a recorder listens), the
         samples of its steps go to ``sample(t, y, a, S, d, dd)``, interleaved with the events as the Python
@@ -314,7 +315,9 @@ class CompiledSystem:
             raise SimulationError(f"{conns.names[int(n_pass)]} locked at stroke rate {h:.3g} m/s at t = {t:.6f} s "
                                   "(a model error: locking needs zero stroke rate)")
         taken = (y1, K, err, self._aux(t + h, y1, out1)) if why == HANDOVER else None
-        locks = int(np.count_nonzero(ev_code[:n_ev] == FT_LOCK))
+        codes = ev_code[:n_ev]
+        locks = (int(np.count_nonzero(codes == FT_LOCK)),
+                 int(np.count_nonzero((codes == FT_UNLOCK_LOADING) | (codes == FT_UNLOCK_UNLOADING))))
         return why, t, y, dy, self._aux(t, y, out), h, steps, rejected, n_eval, taken, inside, n_pass, locks
 
     def _event(self, q: int) -> Event | None:

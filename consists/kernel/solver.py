@@ -13,9 +13,11 @@ from drawbar.consists import integrator as _ref
 
 from drawbar.buffers.friction_real import FRICTION_REAL, friction_real_kink, friction_real_reset
 from drawbar.buffers.friction_theoretical import FRICTION_THEORETICAL, LOCK as FT_LOCK, LOCKED as FT_LOCKED
-from drawbar.buffers.friction_theoretical import LOADING as FT_LOADING, UNLOADING as FT_UNLOADING
+from drawbar.buffers.friction_theoretical import LOADING as FT_LOADING, UNLOADING as FT_UNLOADING, bounds as ft_bounds
 from drawbar.buffers.tree import SHEAR_EVENTS, tree_engage, tree_reset
-from drawbar.consists.constraints import band_cholesky, chain_rows, link_band, project_speeds
+from drawbar.consists.constraints import (MAX_ITER, PROX, band_cholesky, chain_rows, free_accelerations, link_band,
+                                         link_selection, project_speeds)
+from drawbar.consists.forces.common import V_EPS_MPS
 
 from .rhs import connection_force, evaluate_into, guard_values, outputs, scratch
 
@@ -512,6 +514,17 @@ def relink(z, side, ik, front, rear, minv):
     return rk, ri, cb, rows, bod, sgn, ok
 
 
+@njit(cache=True)
+def _relinked(y, n, P, D):
+    """After the rigid links changed: the mode arrays ``D`` with the new links (:func:`relink`), the
+    relative speeds across them removed from ``y`` in place (``project_speeds``). Returns ``(D, ok)``."""
+    rk, ri, cb, rows, bod, sgn, ok = relink(D[0], D[1], P[4], P[8], P[9], P[14])
+    if ok:
+        project_speeds(y[n:2 * n], rows, bod, sgn, cb, P[14])
+    return (D[0], D[1], D[2], D[3], D[4], D[5], rk, ri, cb, D[9], D[10], D[11], D[12], D[13], D[14], D[15],
+            D[16]), ok
+
+
 MAX_CASCADE = 16  # cascade passes at one instant the compiled loop takes before it hands the rest over
 
 
@@ -550,10 +563,11 @@ def _reset_guard(q, te, ev, gmap, ik, pf, tx, ty, z, side, buff_inst, draft_inst
 
 
 @njit(cache=True)
-def _cascade_takes(g, gmap, ik, slack_ok, reset_ok, buff_inst, draft_inst):
+def _cascade_takes(g, gmap, ik, slack_ok, reset_ok, buff_inst, draft_inst, ft_ok, z, rigid):
     """Some guard is positive, and every positive one is a reset the compiled loop takes in a cascade: a real
-    friction gear's, a spring's or a tree's without a part that locks (``reset_ok``), or the slack of a
-    coupling (``slack_ok``) without a theoretical gear (whose locks need the rigid links anew)."""
+    friction gear's, a spring's or a tree's without a part that locks (``reset_ok``), the slack of a
+    coupling (``slack_ok``) without a theoretical gear (whose locks need the rigid links anew), or, when
+    ``ft_ok``, a locked theoretical gear's leaving its bounds (an unlock: the mode selection)."""
     any_pos = False
     for q in range(g.size):
         if g[q] <= 0:
@@ -569,9 +583,118 @@ def _cascade_takes(g, gmap, ik, slack_ok, reset_ok, buff_inst, draft_inst):
             for e in (buff_inst[j], draft_inst[j]):
                 if e >= 0 and ik[e, 0] == FRICTION_THEORETICAL:
                     return False
-        elif ik[inst, 0] == FRICTION_THEORETICAL or not reset_ok[inst]:
+        elif ik[inst, 0] == FRICTION_THEORETICAL:
+            if not (ft_ok and z[inst, 0] == FT_LOCKED and rigid[ik[inst, 1]]):
+                return False
+        elif not reset_ok[inst]:
             return False
     return any_pos
+
+
+NO_EXIT, SELECTED, NOT_HERE = 0, 1, 2  # unlock_selection: no locked gear leaves its bounds; chosen; the caller's
+
+
+@njit(cache=True)
+def unlock_selection(cand, fired, gmap, ik, ev, P, D):
+    """The mode selection at an instant where locked theoretical gears leave their bounds (the fired
+    element guards of rigid connections among ``cand``), as ``TrainSystem.select_links`` makes it for
+    ``Integrator._select_modes``: over the groups of bodies joined by locked connections that hold the
+    exits' bodies (``TrainSystem._rigid_group``: a wall does not join its two sides), the box LCP of
+    ``consists.constraints`` for those locked connections (:func:`~drawbar.consists.constraints.link_selection`,
+    the same compiled code). Returns ``(status, connections, their side, lo, hi)`` in chain order: ``NO_EXIT``,
+    ``SELECTED``, or ``NOT_HERE`` where the Python loop's selection differs from this one (a braked body
+    in a group is held or stands at zero speed: a ground link; or the active set cycles: its bounded least
+    squares)."""
+    front, rear, minv, br_body = P[8], P[9], P[14], P[17]
+    held = D[4]
+    n, m = minv.size, front.size
+    rigid = ev[13]
+    scope = np.zeros(n, dtype=np.bool_)
+    exits = False
+    for q in range(cand.size):
+        c = cand[q]
+        if fired[q] and c < gmap.shape[0] and gmap[c, 0] >= 0:
+            j = ik[gmap[c, 0], 1]
+            if rigid[j]:
+                exits = True
+                scope[front[j]] = True
+                scope[rear[j]] = True
+    none_i, none_f = np.zeros(0, dtype=np.int64), np.zeros(0)
+    if not exits:
+        return NO_EXIT, none_i, none_i, none_f, none_f
+    grown = True
+    while grown:  # the locked groups of those bodies: sweeps front to rear and back until none grows
+        grown = False
+        for r in range(2 * m):
+            j = r if r < m else 2 * m - 1 - r
+            if not rigid[j]:
+                continue
+            f, b = front[j], rear[j]
+            if scope[f] and minv[f] > 0 and not scope[b]:
+                scope[b] = grown = True
+            if scope[b] and minv[b] > 0 and not scope[f]:
+                scope[f] = grown = True
+    v = ev[0]  # (dy: its first half the speeds)
+    for k in range(br_body.size):
+        if scope[br_body[k]] and (held[k] or abs(v[br_body[k]]) <= V_EPS_MPS):
+            return NOT_HERE, none_i, none_i, none_f, none_f
+    nsel = 0
+    for j in range(m):
+        if rigid[j] and scope[front[j]] and scope[rear[j]]:
+            nsel += 1
+    conns = np.empty(nsel, dtype=np.int64)
+    nsel = 0
+    for j in range(m):
+        if rigid[j] and scope[front[j]] and scope[rear[j]]:
+            conns[nsel] = j
+            nsel += 1
+    kind, idx = chain_rows(front, rear, conns, none_i)
+    S_comp = np.empty(m)
+    for j in range(m):
+        S_comp[j] = 0.0 if rigid[j] else ev[1][j]
+    a_free = free_accelerations(ev[5], S_comp, front, rear, minv)
+    lo, hi, ref = np.empty(idx.size), np.empty(idx.size), np.empty(idx.size)
+    for q in range(idx.size):
+        lo[q], hi[q], ref[q] = ev[14][idx[q]], ev[15][idx[q]], ev[1][idx[q]]
+    lam, side, acc, ok = link_selection(kind, idx, front, rear, minv, a_free, lo, hi, ref, PROX, MAX_ITER)
+    if not ok:
+        return NOT_HERE, none_i, none_i, none_f, none_f
+    return SELECTED, idx, side, lo, hi
+
+
+@njit(cache=True)
+def apply_unlocks(idx, sel_side, lo, hi, te, ev, gmap, ik, pf, tx, ty, z, side, buff_inst, draft_inst, tree_tmp,
+                  ev_t, ev_j, ev_code, ev_v, n_ev, rec):
+    """Put the selection of :func:`unlock_selection` into the gears, as ``TrainSystem.apply_selection``: each
+    locked connection the selection moved to a bound (``sel_side``) is reset by its gear's guard that is
+    positive at a force just past that bound (``1e-9 |bound| + 1e-6`` N), in guard order, each logged
+    (:func:`_reset_guard`, with the forces at the instant). Returns ``(events logged so far, any reset, a
+    reset without a transition)``."""
+    nrel = 0
+    flats = np.empty(idx.size, dtype=np.int64)
+    for q in range(idx.size):
+        if sel_side[q] == 0:
+            continue
+        j = idx[q]
+        bound = hi[q] if sel_side[q] > 0 else lo[q]
+        S_mod = bound + (1.0 if sel_side[q] > 0 else -1.0) * (1e-9 * abs(bound) + 1e-6)
+        inst = buff_inst[j] if side[j] > 0 else draft_inst[j]
+        fm = ev[11][inst] * S_mod  # the force the gear carries (a draft gear: the tension)
+        blo, bhi = ft_bounds(pf, inst, 0, ev[8][inst])
+        if fm - bhi > 0:
+            flats[nrel] = ik[inst, 3]
+            nrel += 1
+        elif blo - fm > 0:
+            flats[nrel] = ik[inst, 3] + 1
+            nrel += 1
+    flats = np.sort(flats[:nrel])
+    for r in range(nrel):
+        code, _, _ = _reset_guard(flats[r], te, ev, gmap, ik, pf, tx, ty, z, side, buff_inst, draft_inst, tree_tmp,
+                                  ev_t, ev_j, ev_code, ev_v, n_ev, rec)
+        n_ev += 1
+        if code == 0:
+            return n_ev, True, True
+    return n_ev, nrel > 0, False
 
 
 @njit(cache=True, error_model="numpy")
@@ -587,7 +710,10 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
     the rigid links are rebuilt (:func:`relink`), the relative speeds across them removed
     (``consists.constraints.project_speeds``) and the train evaluated there, as ``Integrator._settle_modes`` does; a
     gear locking faster than ``lock_tol`` returns ``LOCK_SPEED`` (``h``: that stroke rate, the last
-    value: the connection). The unlocks are mode selections: handed over. It also takes the events of
+    value: the connection). A locked gear leaving its bounds (an unlock) is the mode selection over its
+    locked group (:func:`unlock_selection`, :func:`apply_unlocks`), made here too unless a braked body of
+    the group stands (a ground link) or the active set cycles: that step is handed over (or, after kinks
+    kept inside it, the caller settles at the event, ``CASCADE``). It also takes the events of
     springs and of trees without a part that locks (``reset_ok``) and the slack of couplings of such gears;
     a shear-off returns ``CASCADE`` at once (the connection set changes).
     Each step: Dormand-Prince step and error control, flip peaks, peak tracking; at an event: location,
@@ -671,8 +797,8 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                     kinks = False
                 elif gmap[q, 0] < 0:  # the connection wrapper's (slack) guard
                     kinks = kinks and slack_ok[q // 2]
-                elif ik[gmap[q, 0], 0] == FRICTION_THEORETICAL:  # its own resets but the unlocks
-                    kinks = kinks and ft_ok and z[gmap[q, 0], 0] != FT_LOCKED
+                elif ik[gmap[q, 0], 0] == FRICTION_THEORETICAL:  # its resets, its unlocks (the mode selection)
+                    kinks = kinks and ft_ok
                 elif ik[gmap[q, 0], 0] != FRICTION_REAL:  # a tree's or a spring's: where its reset is the loop's
                     kinks = kinks and reset_ok[gmap[q, 0]]
         if nc > 0 and not kinks:
@@ -702,6 +828,8 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
             if n_ev + nc > cap:
                 return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled, p
             mixed = False
+            st, sel_idx, sel_side, sel_lo, sel_hi = NO_EXIT, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), \
+                np.zeros(0), np.zeros(0)
             if kinks_whole:  # kinks before the earliest other event: relabelled, the step ends at that event
                 nj = 0
                 jumps = np.empty(nc, dtype=np.int64)
@@ -713,6 +841,11 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                     jumps = jumps[:nj].copy()
                     th, ye, oute, fired, ne = _locate(t, y, K, h, g, g1, jumps, event_tol / h, P, D, PD, tmp)
                     n_eval += ne
+                    # locked gears leaving their bounds there: a selection this loop makes, or hand the step over
+                    # before anything changes (the Python loop makes the same choice)
+                    st, sel_idx, sel_side, sel_lo, sel_hi = unlock_selection(jumps, fired, gmap, ik, oute, P, D)
+                    if st == NOT_HERE or n_ev + nc + sel_idx.size > cap:
+                        return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled, p
                     mixed, on, ne, n_ev1 = kinks_before(t, y, K, h, g, out, cand, th, ye, oute, BEFORE_EVENT, event_tol,
                                                         refine, gmap, n, P, D, PD, tmp, peak_c, t_c, peak_t, t_t, stroke,
                                                         ev_t, ev_j, ev_code, ev_v, n_ev, record, rec)
@@ -723,9 +856,15 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                         oute = on
                         cand = jumps
                         nc = nj
+                        if st == SELECTED:  # in the new modes (NOT_HERE, rare: an active set that cycles, the
+                            # caller settles at the event)
+                            st, sel_idx, sel_side, sel_lo, sel_hi = unlock_selection(cand, fired, gmap, ik, oute, P, D)
             if not mixed:
                 th, ye, oute, fired, ne = _locate(t, y, K, h, g, g1, cand, event_tol / h, P, D, PD, tmp)
                 n_eval += ne
+                st, sel_idx, sel_side, sel_lo, sel_hi = unlock_selection(cand, fired, gmap, ik, oute, P, D)
+                if st == NOT_HERE or n_ev + nc + sel_idx.size > cap:
+                    return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled, p
                 if refine:
                     raised = flip_peaks(y, K, h, out[1], out[3], out[13], oute[1], oute[3], oute[13], th, n, P, D, PD,
                                         peak_c, t_c, peak_t, t_t, stroke, t)
@@ -743,12 +882,28 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                     if locks and abs(oute[3][j]) > lock_tol:
                         return (LOCK_SPEED, te, ye, dy, oute, oute[3][j], n_ev, steps, rejected, n_eval, y1, K, err,
                                 out1, straddled, j)
+            if st == NOT_HERE:  # (after kinks kept in the step) the caller settles at the event
+                t, y, out, dy, g = te, ye.copy(), oute, oute[0], oute[7]
+                steps += 1
+                h *= min(grow, 1.0)
+                why = CASCADE
+                break
             done = np.zeros(side.size, dtype=np.bool_)
             relock = False
             sheared = False  # a coupler left the load path: the connection set changes (handed over)
+            if st == SELECTED:  # the unlocks first, as Integrator._settle_modes applies the selection
+                n_ev, relock, bad = apply_unlocks(sel_idx, sel_side, sel_lo, sel_hi, te, oute, gmap, ik, pf, tx, ty, z,
+                                                  side, buff_inst, draft_inst, tree_tmp, ev_t, ev_j, ev_code, ev_v,
+                                                  n_ev, rec)
+                if bad:
+                    return (NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1,
+                            straddled, p)
             for q in range(nc):
                 if not fired[q]:
                     continue
+                inst = gmap[cand[q], 0]
+                if st == SELECTED and inst >= 0 and oute[13][ik[inst, 1]]:
+                    continue  # a link exit: the selection took it
                 j = _connection_of(cand[q], gmap, ik)
                 if done[j]:
                     continue  # one reset per connection per pass (Integrator._settle_modes), the cascade sees the rest
@@ -762,13 +917,10 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                             straddled, p)
             t, y = te, ye.copy()
             if relock:  # the rigid links anew, and the speeds across them made equal
-                rk, ri, cb, rows, bod, sgn, ok = relink(z, side, ik, P[8], P[9], P[14])
+                D, ok = _relinked(y, n, P, D)
                 if not ok:
                     return (NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1,
                             straddled, p)
-                D = (D[0], D[1], D[2], D[3], D[4], D[5], rk, ri, cb, D[9], D[10], D[11], D[12], D[13], D[14], D[15],
-                     D[16])
-                project_speeds(y[n:2 * n], rows, bod, sgn, cb, P[14])
             out = _evaluate(t, y, P, D, tmp)
             n_eval += 1
             g = out[7]
@@ -778,11 +930,26 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
             # one it resets in a cascade (no lock, no mode selection) and the events fit
             passes_left = MAX_CASCADE
             while (not sheared and passes_left > 0 and n_ev + g.size <= cap
-                   and _cascade_takes(g, gmap, ik, slack_ok, reset_ok, buff_inst, draft_inst)):
+                   and _cascade_takes(g, gmap, ik, slack_ok, reset_ok, buff_inst, draft_inst, ft_ok, z, out[13])):
+                pos = np.flatnonzero(g > 0)
+                st, sel_idx, sel_side, sel_lo, sel_hi = unlock_selection(pos, np.ones(pos.size, dtype=np.bool_), gmap,
+                                                                          ik, out, P, D)
+                if st == NOT_HERE or n_ev + g.size + sel_idx.size > cap:
+                    break  # (nothing changed in this pass: the caller settles)
                 done[:] = False
+                relock = False
+                if st == SELECTED:  # the unlocks first, then the other resets of the pass
+                    n_ev, relock, bad = apply_unlocks(sel_idx, sel_side, sel_lo, sel_hi, t, out, gmap, ik, pf, tx, ty,
+                                                      z, side, buff_inst, draft_inst, tree_tmp, ev_t, ev_j, ev_code,
+                                                      ev_v, n_ev, rec)
+                    if bad:
+                        return (NO_TRANSITION, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1,
+                                straddled, p)
                 for q in range(g.size):
                     if g[q] <= 0:
                         continue
+                    if st == SELECTED and q < gmap.shape[0] and gmap[q, 0] >= 0 and out[13][ik[gmap[q, 0], 1]]:
+                        continue  # a link exit: the selection took it
                     j = _connection_of(q, gmap, ik)
                     if done[j]:
                         continue
@@ -792,6 +959,11 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                     sheared = sheared or sh
                     n_ev += 1
                     if code == 0:
+                        return (NO_TRANSITION, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1,
+                                straddled, p)
+                if relock:  # (as after the event's resets)
+                    D, ok = _relinked(y, n, P, D)
+                    if not ok:
                         return (NO_TRANSITION, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1,
                                 straddled, p)
                 out = _evaluate(t, y, P, D, tmp)

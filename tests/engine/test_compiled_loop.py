@@ -16,6 +16,7 @@ import copy
 import numpy as np
 import pytest
 
+from bench.anchor import anchor_doc
 from drawbar.consists.builder import build
 from drawbar.consists.integrator import Integrator
 from drawbar.consists.kernel import attach
@@ -58,6 +59,10 @@ CASES = {
     # a series is a tree: its members' kinks are jumps there (Element.kink), reset by the tree
     "unlike real gears in series": (unlike_real_gears(), 0.5, REAL_KINKS),
     "theoretical gears (locks)": (example("freight_emergency_braking.toml", 8.0), 0.0, {"lock"}),
+    # the bench's anchor chain shortened: theoretical gears at every car end lock and unlock along the train
+    # (the unlocks are mode selections over locked groups, made in the compiled loop)
+    "theoretical gears everywhere (unlocks)": (anchor_doc(20, 6.0), 0.5,
+                                               {"lock", "unlock_loading", "unlock_unloading"}),
     "real gears, traction notches": (_real_gears_everywhere(traction_then_dynamic_brake()), 0.3, REAL_KINKS),
     "real gears, shunting impact": (_real_gears_everywhere(example("shunting_impact.toml", 4.0)), 0.3, REAL_KINKS),
     "brake released as its ramps end": (near_duplicate_passes(), 0.3, REAL_KINKS),
@@ -101,6 +106,9 @@ def test_the_compiled_loop_takes_the_same_steps(name):
     if "lock" in kinds:  # theoretical gears: their locks applied in compiled code (relinked, speeds projected)
         assert fast.counters["locks_in_compiled_loop"] > 0, fast.counters
         assert slow.counters["locks_in_compiled_loop"] == 0
+    if kinds & {"unlock_loading", "unlock_unloading"}:  # and their unlocks, the mode selection in compiled code
+        assert fast.counters["unlocks_in_compiled_loop"] > 0, fast.counters
+        assert slow.counters["unlocks_in_compiled_loop"] == 0
     if "gear_compress" in kinds:  # (after a slack closes onto a coupler stack) a cascade settled in compiled code
         assert fast.counters["cascade_passes_in_compiled_loop"] > 0, fast.counters
     if "brake_signal" in kinds:  # the signal's arrivals (nothing to apply) are stepped through in compiled code
@@ -143,8 +151,9 @@ def test_v2_through_the_compiled_loop(kL, kU):
 def test_v1_theoretical_gear_locks_in_the_compiled_loop():
     """V1 of docs/verification.md (a theoretical friction gear, two cars, no external force): peak
     ``v sqrt(kL mu)``, rebound ``v sqrt(kU/kL)``, dissipated ``(1 - kU/kL) mu v^2 / 2``, with the lock at
-    the reversal applied by the compiled loop (``solver.relink``, ``project_speeds``); the unlock that
-    follows at once is the mode selection's, in Python."""
+    the reversal applied by the compiled loop (``solver.relink``, ``project_speeds``), and the unlock onto
+    the unloading line that follows at once too (the mode selection over the locked pair,
+    ``solver.unlock_selection``)."""
     from tests.conftest import pair_doc
 
     m1, m2, v = 80e3, 60e3, 2.0
@@ -153,6 +162,8 @@ def test_v1_theoretical_gear_locks_in_the_compiled_loop():
     result = _run(pair_doc(gear, m1, m2, v, t_end=0.8), compiled_loop=True)
     assert result.status == "complete", result.reason
     assert result.counters["locks_in_compiled_loop"] == 1
+    assert result.counters["unlocks_in_compiled_loop"] == 1
+    assert [e.kind for e in result.events].count("unlock_unloading") == 1
     _pair_closed_forms(result, m1, m2, v, kL, kU)
     assert [e.kind for e in result.events].count("lock") == 1
 
