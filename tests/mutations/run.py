@@ -109,6 +109,17 @@ MUTATIONS = (
         Edit("consists/kernel/solver.py", "code = tree_reset(pf, inst, z, col, ev[8][inst],",
              "code = tree_reset(pf, inst, z, 0, ev[8][inst],"),
     ), ("tests/engine/test_compiled_loop.py", "tests/engine/test_verification.py")),
+    # the mode selection is written once (consists/constraints.py), for the Python loop and the compiled unlocks
+    Mutation("unlock_at_the_wrong_line", "the compiled loop's unlock resets a gear leaving at its unloading line as "
+             "if it left at its loading line", (
+        Edit("consists/kernel/solver.py", "        if fm - bhi > 0:\n            flats[nrel] = ik[inst, 3]",
+             "        if fm - bhi < 0:\n            flats[nrel] = ik[inst, 3]"),
+    ), ("tests/engine/test_compiled_loop.py", "tests/engine/test_verification.py")),
+    Mutation("selection_link_forces_turned", "the mode selection's free accelerations take the connection forces with "
+             "the wrong sign", (
+        Edit("consists/constraints.py", "a[i] = minv[i] * (F[i] + (on_front[i] - on_rear[i]))",
+             "a[i] = minv[i] * (F[i] + (on_rear[i] - on_front[i]))"),
+    ), ("tests/engine/test_settle.py", "tests/engine/test_compiled_loop.py", "tests/engine/test_verification.py")),
     Mutation("kink_logged_at_step_end", "a kink kept inside a step is logged at the step's end, not at its instant", (
         Edit("consists/kernel/solver.py", "ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = te, conn[q], codes[q]",
              "ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = t + th_end * h, conn[q], codes[q]"),
