@@ -43,6 +43,42 @@ def dense(y0, K, h, theta, PD):
     return out
 
 
+@njit(cache=True, _nrt=False)
+def dense_rows(y0, K, h, theta, PD, rows, c, out):
+    """:func:`dense` at ``theta`` for the rows ``rows`` of the state only, into ``out`` (its other rows
+    untouched; ``c``: 7 floats of scratch): the same arithmetic, so the same values, as :func:`dense`."""
+    for s in range(7):
+        c[s] = h * (PD[s, 0] * theta + PD[s, 1] * theta**2 + PD[s, 2] * theta**3 + PD[s, 3] * theta**4)
+    for r in range(rows.size):
+        row = rows[r]
+        acc = y0[row]
+        for s in range(7):
+            if c[s] != 0.0:
+                acc += c[s] * K[s, row]
+        out[row] = acc
+
+
+@njit(cache=True)
+def _guard_rows(cand, P):
+    """The rows of the state that :func:`~consists.kernel.rhs.guard_values` reads for the guards ``cand``:
+    the positions and speeds of a connection's two bodies, a braked body's speed."""
+    n, n_conn_g, ik, front, rear, br_body, gmap = P[0], P[3], P[4], P[8], P[9], P[17], P[33]
+    rows = np.empty(4 * cand.size, dtype=np.int64)
+    nr = 0
+    for q in range(cand.size):
+        flat = cand[q]
+        if flat >= n_conn_g:
+            b = flat - n_conn_g
+            if b < br_body.size:
+                rows[nr] = n + br_body[b]
+                nr += 1
+            continue
+        j = ik[gmap[flat, 0], 1] if gmap[flat, 0] >= 0 else flat // 2
+        rows[nr], rows[nr + 1], rows[nr + 2], rows[nr + 3] = front[j], rear[j], n + front[j], n + rear[j]
+        nr += 4
+    return rows[:nr].copy()
+
+
 @njit(cache=True, error_model="numpy", _nrt=False)
 def step_into(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E, K, yi, y1, stage, out1, tmp):
     """One DOPRI5 step into given arrays, allocating nothing: the stages into ``K`` (7, ny), the new
@@ -122,7 +158,10 @@ def bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
     """The earliest upward crossing among the candidate guards on theta in (0, b_end] (``g1``: the guards at
     ``b_end``), without an evaluation there: the vector Illinois iteration of
     ``Integrator._locate``, with the guards of each trial point computed alone where they can be.
-    Returns ``(theta, y there, full evaluations made)``."""
+    Where those guards come from the state alone (``guard_values``: no held brake, no locked gear among
+    them), each trial point is the dense output of the rows they read only (:func:`dense_rows`), and the
+    state at the crossing is the whole dense output there. Returns ``(theta, y there, full evaluations
+    made)``."""
     nc = cand.size
     a, b = 0.0, b_end
     ga = np.empty(nc)
@@ -137,13 +176,22 @@ def bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
     yb = y0
     last = 0
     w_prev2, w_prev = 1.0, 1.0
+    # from the state alone or not depends on the modes only, not on the state
+    local = guard_values(y0, cand, P, D, np.empty(nc), scratch_g, gbuf)
+    rows = _guard_rows(cand, P)
+    c7 = np.empty(7)
+    yw = y0.copy()  # the trial points' rows (the others stay those of y0, which no guard here reads)
     if np.any(ga >= 0):
         mth = min(tol, 0.5 * b_end)
-        ym = dense(y0, K, h, mth, PD)
+        if local:
+            dense_rows(y0, K, h, mth, PD, rows, c7, yw)
+            ym = yw
+        else:
+            ym = dense(y0, K, h, mth, PD)
         gm, ne = _guards_at(t0 + mth * h, ym, cand, P, D, scratch_g, gbuf)
         n_eval += ne
         if np.any(gm > 0):
-            return mth, ym, n_eval
+            return mth, dense(y0, K, h, mth, PD) if local else ym, n_eval
         a = mth
         ga = gm
         fa = gm.copy()
@@ -167,7 +215,11 @@ def bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
                     if th < mth:
                         mth = th
             mth = min(max(mth, a + 0.25 * tol), b - 0.25 * tol)
-        ym = dense(y0, K, h, mth, PD)
+        if local:
+            dense_rows(y0, K, h, mth, PD, rows, c7, yw)
+            ym = yw
+        else:
+            ym = dense(y0, K, h, mth, PD)
         gm, ne = _guards_at(t0 + mth * h, ym, cand, P, D, scratch_g, gbuf)
         n_eval += ne
         if np.any(gm > 0):
@@ -180,7 +232,7 @@ def bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
             if last == -1:
                 fb = 0.5 * fb
             last = -1
-    if not have_b:
+    if local or not have_b:
         yb = dense(y0, K, h, b, PD)
     return b, yb, n_eval
 
@@ -252,9 +304,11 @@ def _raise_peak(j, S, d, t, side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke
     return up_c or up_t
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def track_peaks(t, S, d, side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke):
-    """The peaks and gear travels of every connection, updated in place from one sample."""
+    """The peaks and gear travels of every connection, updated in place from one sample. Without reference
+    counting (it allocates nothing): with it, each inlined :func:`_raise_peak` counted its seven arrays up
+    and down, 17 us per call for PB1's 151 connections against 0.23 us without (measured)."""
     for j in range(S.size):
         _raise_peak(j, S[j], d[j], t, side, off_c, off_t, peak_c, t_c, peak_t, t_t, stroke)
 
