@@ -199,3 +199,39 @@ def test_a_shear_off_ends_the_compiled_call(monkeypatch):
         t_shear = next(e.t for e in logged if e.kind == "shear_off")
         assert why == CASCADE
         assert all(e.t == t_shear for e in logged if e.t >= t_shear)
+
+
+def test_an_unlock_with_a_standing_braked_car_in_its_group_is_handed_over():
+    """The compiled loop's selection at an unlock (``solver.unlock_selection``) covers the locked group of
+    the exit's bodies; where a braked car in that group stands (zero speed: the Python selection adds its
+    ground link) it declines (``NOT_HERE``: the step goes to Python before anything changes). A guard of a
+    compliant connection is no exit at all."""
+    from drawbar.consists.kernel.solver import NO_EXIT, NOT_HERE, SELECTED, unlock_selection
+
+    sc = validate(example("freight_emergency_braking.toml", 3.0))
+    system, _ = build(sc)
+    assert attach(system, "compiled") == "compiled"
+    result = Integrator(system, solver_options(sc)).run(sc.run.t_end_s)
+    k = system.kernel
+    _, aux = k.evaluate(3.0, result.y)
+    out, P, D = aux.kernel_out, k.P, k.D
+    ik, side, buff_inst, draft_inst, br_body = P[4], D[1], P[34], P[35], P[17]
+    locked = np.flatnonzero(out[13])
+    assert locked.size >= 1 and not D[4].any()  # a locked gear, no car held
+    j = int(locked[0])
+    inst = buff_inst[j] if side[j] > 0 else draft_inst[j]
+    exit_guard = np.array([ik[inst, 3]], dtype=np.int64)
+    fired = np.ones(1, dtype=np.bool_)
+    st, idx, sel_side, lo, hi = unlock_selection(exit_guard, fired, k.gmap, ik, out, P, D)
+    assert st == SELECTED and j in idx
+    q = int(np.flatnonzero(idx == j)[0])
+    assert sel_side[q] == 0 and lo[q] <= aux.S[j] <= hi[q]  # within its bounds: it stays locked
+    body = int(system.front[j])
+    assert body in br_body
+    v0 = out[0].copy()
+    v0[body] = 0.0  # (the first half of dy: the speeds)
+    standing = (v0,) + tuple(out[1:])
+    assert unlock_selection(exit_guard, fired, k.gmap, ik, standing, P, D)[0] == NOT_HERE
+    compliant = int(np.flatnonzero(~out[13] & (side != 0))[0])
+    inst = buff_inst[compliant] if side[compliant] > 0 else draft_inst[compliant]
+    assert unlock_selection(np.array([ik[inst, 3]], dtype=np.int64), fired, k.gmap, ik, out, P, D)[0] == NO_EXIT
