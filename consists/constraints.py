@@ -171,22 +171,47 @@ def band_matvec(ab, x):
 
 
 @njit(cache=True)
-def free_accelerations(F, S, front, rear, minv):
-    """``M^-1 (F - T^T S)``: the bodies' accelerations under the external forces ``F`` and the connection
-    forces ``S`` (a connection in compression pushes its front body forward and its rear body back), the
-    links' right-hand side before any of them holds (``TrainSystem.select_links`` and the compiled loop's
-    selection at an unlock, :func:`consists.kernel.solver.unlock_selection`)."""
-    n = F.size
+def body_forces(S, front, rear, n):
+    """``-T^T S``: the force of the connections ``S`` on each of the ``n`` bodies, in O(N) (a connection in
+    compression, ``S > 0``, pushes its front body forward and its rear body back)."""
     on_front = np.zeros(n)
     on_rear = np.zeros(n)
-    for j in range(S.size):
+    for j in range(S.size):  # every connection onto its two bodies
         on_front[front[j]] += S[j]
-    for j in range(S.size):
         on_rear[rear[j]] += S[j]
-    a = np.empty(n)
-    for i in range(n):
-        a[i] = minv[i] * (F[i] + (on_front[i] - on_rear[i]))
-    return a
+    return on_front - on_rear
+
+
+@njit(cache=True)
+def free_accelerations(F, S, front, rear, minv):
+    """``M^-1 (F - T^T S)``: the bodies' accelerations under the external forces ``F`` and the connection
+    forces ``S`` (:func:`body_forces`), the links' right-hand side before any of them holds
+    (``TrainSystem.select_links`` and the compiled loop's selection at an unlock,
+    :func:`consists.kernel.solver.unlock_selection`)."""
+    return minv * (F + body_forces(S, front, rear, F.size))
+
+
+@njit(cache=True)
+def rigid_group(rigid, seeds, front, rear, minv):
+    """Mask of the bodies joined to the bodies ``seeds`` (a mask) by the locked connections ``rigid``: the
+    closure, by sweeps along the connections and back until none adds a body. A wall (``minv == 0``) is
+    in a group but does not join what lies on its two sides. ``TrainSystem._rigid_group`` and the
+    compiled loop's selection at an unlock."""
+    scope = seeds.copy()
+    m = front.size
+    grown = True
+    while grown:
+        grown = False
+        for r in range(2 * m):
+            j = r if r < m else 2 * m - 1 - r
+            if not rigid[j]:
+                continue
+            f, b = front[j], rear[j]
+            if scope[f] and minv[f] > 0 and not scope[b]:
+                scope[b] = grown = True
+            if scope[b] and minv[b] > 0 and not scope[f]:
+                scope[f] = grown = True
+    return scope
 
 
 @njit(cache=True)

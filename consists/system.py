@@ -18,8 +18,8 @@ import scipy.linalg as sla
 
 from drawbar.buffers.connection import ConnectionSet, ConnectionSpec
 
-from .constraints import (BODY, CONN, RigidSolve, chain_rows, free_accelerations, project_speeds, select_modes,
-                          select_modes_diagonal, spanning_links)
+from .constraints import (BODY, CONN, RigidSolve, body_forces, chain_rows, free_accelerations, project_speeds,
+                          rigid_group, select_modes, select_modes_diagonal, spanning_links)
 
 
 class ExternalForce:
@@ -151,10 +151,6 @@ class TrainSystem:
         self.ny = self.q0 + self.nq
         self._rigid_cache_key = None
         self._rigid_cache = None
-        self._incident: list[list[int]] = [[] for _ in range(self.n)]  # connections at each body
-        for j, (a, b) in enumerate(zip(self.front.tolist(), self.rear.tolist())):
-            self._incident[a].append(j)
-            self._incident[b].append(j)
         self.frozen: dict[int, float] = {}  # locked connections closing a cycle through the ground: force, N
         self.freeze_ref: np.ndarray | None = None  # forces a connection is frozen at when its cycle closes
         self.n_ext_guards = sum(fe.n_guards for fe in self.external)
@@ -234,10 +230,8 @@ class TrainSystem:
         self._rigid_cache_key = None
 
     def body_forces(self, S: np.ndarray) -> np.ndarray:
-        """``-T^T S``: the force of the connections on each body, in O(N) (a connection in compression,
-        ``S > 0``, pushes its front body forward and its rear body back)."""
-        return (np.bincount(self.front, weights=S, minlength=self.n)
-                - np.bincount(self.rear, weights=S, minlength=self.n))
+        """``-T^T S``: the force of the connections on each body (``consists.constraints.body_forces``)."""
+        return body_forces(np.asarray(S, dtype=float), self.front, self.rear, self.n)
 
     def evaluate(self, t: float, y: np.ndarray) -> tuple[np.ndarray, Aux]:
         if self.kernel is not None:
@@ -366,21 +360,9 @@ class TrainSystem:
     def _rigid_group(self, rigid: np.ndarray, seeds: np.ndarray) -> np.ndarray:
         """Mask of the bodies joined to ``seeds`` by locked connections (a walk over those groups only;
         a wall, of infinite mass, does not join what lies on its two sides)."""
-        front, rear, minv = self.front, self.rear, self.minv
-        seen = {int(b) for b in seeds}
-        stack = [b for b in seen if minv[b] > 0]
-        while stack:
-            b = stack.pop()
-            for j in self._incident[b]:
-                if rigid[j]:
-                    o = int(front[j]) if int(rear[j]) == b else int(rear[j])
-                    if o not in seen:
-                        seen.add(o)
-                        if minv[o] > 0:
-                            stack.append(o)
         mask = np.zeros(self.n, dtype=bool)
-        mask[list(seen)] = True
-        return mask
+        mask[np.asarray(seeds, dtype=np.int64)] = True
+        return rigid_group(np.asarray(rigid, dtype=np.bool_), mask, self.front, self.rear, self.minv)
 
     def select_links(self, aux: Aux, near: np.ndarray | None = None, stops: Sequence[int] = ()) -> "LinkSelection":
         """The box LCP over every link that may hold now (locked connections, braked bodies that are

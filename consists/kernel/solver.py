@@ -13,10 +13,10 @@ from drawbar.consists import integrator as _ref
 
 from drawbar.buffers.friction_real import FRICTION_REAL, friction_real_kink, friction_real_reset
 from drawbar.buffers.friction_theoretical import FRICTION_THEORETICAL, LOCK as FT_LOCK, LOCKED as FT_LOCKED
-from drawbar.buffers.friction_theoretical import LOADING as FT_LOADING, UNLOADING as FT_UNLOADING, bounds as ft_bounds
+from drawbar.buffers.friction_theoretical import LOADING as FT_LOADING, UNLOADING as FT_UNLOADING, locked_guards
 from drawbar.buffers.tree import SHEAR_EVENTS, tree_engage, tree_reset
 from drawbar.consists.constraints import (MAX_ITER, PROX, band_cholesky, chain_rows, free_accelerations, link_band,
-                                         link_selection, project_speeds)
+                                         link_selection, project_speeds, rigid_group)
 from drawbar.consists.forces.common import V_EPS_MPS
 
 from .rhs import connection_force, evaluate_into, guard_values, outputs, scratch
@@ -30,12 +30,18 @@ E = np.asarray(_ref._E, dtype=float)
 PD = np.asarray(_ref._P, dtype=float)
 
 
+@njit(cache=True, inline="always")
+def dense_weights(h, theta, PD, c):
+    """The weights ``c`` (7) of the stages in the dense output at ``theta``: ``y0 + sum_s c[s] K[s]``."""
+    for s in range(7):
+        c[s] = h * (PD[s, 0] * theta + PD[s, 1] * theta**2 + PD[s, 2] * theta**3 + PD[s, 3] * theta**4)
+
+
 @njit(cache=True)
 def dense(y0, K, h, theta, PD):
     """4th-order dense output at ``theta`` in [0, 1] of the step."""
     c = np.empty(7)
-    for s in range(7):
-        c[s] = h * (PD[s, 0] * theta + PD[s, 1] * theta**2 + PD[s, 2] * theta**3 + PD[s, 3] * theta**4)
+    dense_weights(h, theta, PD, c)
     out = y0.copy()
     for s in range(7):
         if c[s] != 0.0:
@@ -47,8 +53,7 @@ def dense(y0, K, h, theta, PD):
 def dense_rows(y0, K, h, theta, PD, rows, c, out):
     """:func:`dense` at ``theta`` for the rows ``rows`` of the state only, into ``out`` (its other rows
     untouched; ``c``: 7 floats of scratch): the same arithmetic, so the same values, as :func:`dense`."""
-    for s in range(7):
-        c[s] = h * (PD[s, 0] * theta + PD[s, 1] * theta**2 + PD[s, 2] * theta**3 + PD[s, 3] * theta**4)
+    dense_weights(h, theta, PD, c)
     for r in range(rows.size):
         row = rows[r]
         acc = y0[row]
@@ -62,7 +67,7 @@ def dense_rows(y0, K, h, theta, PD, rows, c, out):
 def _guard_rows(cand, P):
     """The rows of the state that :func:`~consists.kernel.rhs.guard_values` reads for the guards ``cand``:
     the positions and speeds of a connection's two bodies, a braked body's speed."""
-    n, n_conn_g, ik, front, rear, br_body, gmap = P[0], P[3], P[4], P[8], P[9], P[17], P[33]
+    n, n_conn_g, ik, front, rear, br_body, gmap = P[0], P[3], P[4], P[8], P[9], P[17], P[33]  # (P: rhs.py)
     rows = np.empty(4 * cand.size, dtype=np.int64)
     nr = 0
     for q in range(cand.size):
@@ -73,7 +78,7 @@ def _guard_rows(cand, P):
                 rows[nr] = n + br_body[b]
                 nr += 1
             continue
-        j = ik[gmap[flat, 0], 1] if gmap[flat, 0] >= 0 else flat // 2
+        j = _connection_of(flat, gmap, ik)
         rows[nr], rows[nr + 1], rows[nr + 2], rows[nr + 3] = front[j], rear[j], n + front[j], n + rear[j]
         nr += 4
     return rows[:nr].copy()
@@ -270,19 +275,13 @@ def forces_at(y0, K, h, thetas, J, n, P, D, PD):
     scratch = np.empty(4)
     gbuf = np.empty(64)
     c = np.empty(7)
-    yv = np.empty(4)  # positions and speeds of the two bodies
+    rows = np.empty(4, dtype=np.int64)  # positions and speeds of the two bodies
+    yq = y0.copy()
     for q in range(nj):
-        th = thetas[q]
-        for s in range(7):
-            c[s] = h * (PD[s, 0] * th + PD[s, 1] * th**2 + PD[s, 2] * th**3 + PD[s, 3] * th**4)
         j = J[q]
-        for r, row in enumerate((front[j], rear[j], n + front[j], n + rear[j])):
-            acc = y0[row]
-            for s in range(7):
-                if c[s] != 0.0:
-                    acc += c[s] * K[s, row]
-            yv[r] = acc
-        S[q], d[q], _ = connection_force(j, yv[0], yv[1], yv[2], yv[3], P, D, scratch, gbuf)
+        rows[0], rows[1], rows[2], rows[3] = front[j], rear[j], n + front[j], n + rear[j]
+        dense_rows(y0, K, h, thetas[q], PD, rows, c, yq)
+        S[q], d[q], _ = connection_force(j, yq[rows[0]], yq[rows[1]], yq[rows[2]], yq[rows[3]], P, D, scratch, gbuf)
     return S, d
 
 
@@ -445,6 +444,12 @@ def _is_kink(q, gmap, ik, pf, z):
     """Connection guard ``q`` is a kink of a real friction gear in its present mode (``friction_real_kink``)."""
     inst = gmap[q, 0]
     return inst >= 0 and ik[inst, 0] == FRICTION_REAL and friction_real_kink(pf, inst, 0, z, 0, gmap[q, 1])
+
+
+@njit(cache=True, inline="always")
+def _is_exit(q, gmap, ik, rigid):
+    """Guard ``q`` is a link exit (``TrainSystem.is_link_exit``): an element's guard on a locked connection."""
+    return q < gmap.shape[0] and gmap[q, 0] >= 0 and rigid[ik[gmap[q, 0], 1]]
 
 
 @njit(cache=True, error_model="numpy")
@@ -653,7 +658,7 @@ def unlock_selection(cand, fired, gmap, ik, ev, P, D):
     """The mode selection at an instant where locked theoretical gears leave their bounds (the fired
     element guards of rigid connections among ``cand``), as ``TrainSystem.select_links`` makes it for
     ``Integrator._select_modes``: over the groups of bodies joined by locked connections that hold the
-    exits' bodies (``TrainSystem._rigid_group``: a wall does not join its two sides), the box LCP of
+    exits' bodies (``consists.constraints.rigid_group``, as ``TrainSystem._rigid_group``), the box LCP of
     ``consists.constraints`` for those locked connections (:func:`~drawbar.consists.constraints.link_selection`,
     the same compiled code). Returns ``(status, connections, their side, lo, hi)`` in chain order: ``NO_EXIT``,
     ``SELECTED``, or ``NOT_HERE`` where the Python loop's selection differs from this one (a braked body
@@ -661,56 +666,25 @@ def unlock_selection(cand, fired, gmap, ik, ev, P, D):
     squares)."""
     front, rear, minv, br_body = P[8], P[9], P[14], P[17]
     held = D[4]
-    n, m = minv.size, front.size
     rigid = ev[13]
-    scope = np.zeros(n, dtype=np.bool_)
-    exits = False
+    seeds = np.zeros(minv.size, dtype=np.bool_)
     for q in range(cand.size):
-        c = cand[q]
-        if fired[q] and c < gmap.shape[0] and gmap[c, 0] >= 0:
-            j = ik[gmap[c, 0], 1]
-            if rigid[j]:
-                exits = True
-                scope[front[j]] = True
-                scope[rear[j]] = True
+        if fired[q] and _is_exit(cand[q], gmap, ik, rigid):
+            j = ik[gmap[cand[q], 0], 1]
+            seeds[front[j]] = seeds[rear[j]] = True
     none_i, none_f = np.zeros(0, dtype=np.int64), np.zeros(0)
-    if not exits:
+    if not seeds.any():
         return NO_EXIT, none_i, none_i, none_f, none_f
-    grown = True
-    while grown:  # the locked groups of those bodies: sweeps front to rear and back until none grows
-        grown = False
-        for r in range(2 * m):
-            j = r if r < m else 2 * m - 1 - r
-            if not rigid[j]:
-                continue
-            f, b = front[j], rear[j]
-            if scope[f] and minv[f] > 0 and not scope[b]:
-                scope[b] = grown = True
-            if scope[b] and minv[b] > 0 and not scope[f]:
-                scope[f] = grown = True
+    scope = rigid_group(rigid, seeds, front, rear, minv)
     v = ev[0]  # (dy: its first half the speeds)
     for k in range(br_body.size):
         if scope[br_body[k]] and (held[k] or abs(v[br_body[k]]) <= V_EPS_MPS):
             return NOT_HERE, none_i, none_i, none_f, none_f
-    nsel = 0
-    for j in range(m):
-        if rigid[j] and scope[front[j]] and scope[rear[j]]:
-            nsel += 1
-    conns = np.empty(nsel, dtype=np.int64)
-    nsel = 0
-    for j in range(m):
-        if rigid[j] and scope[front[j]] and scope[rear[j]]:
-            conns[nsel] = j
-            nsel += 1
+    conns = np.flatnonzero(rigid & scope[front] & scope[rear])
     kind, idx = chain_rows(front, rear, conns, none_i)
-    S_comp = np.empty(m)
-    for j in range(m):
-        S_comp[j] = 0.0 if rigid[j] else ev[1][j]
-    a_free = free_accelerations(ev[5], S_comp, front, rear, minv)
-    lo, hi, ref = np.empty(idx.size), np.empty(idx.size), np.empty(idx.size)
-    for q in range(idx.size):
-        lo[q], hi[q], ref[q] = ev[14][idx[q]], ev[15][idx[q]], ev[1][idx[q]]
-    lam, side, acc, ok = link_selection(kind, idx, front, rear, minv, a_free, lo, hi, ref, PROX, MAX_ITER)
+    a_free = free_accelerations(ev[5], np.where(rigid, 0.0, ev[1]), front, rear, minv)
+    lo, hi = ev[14][idx], ev[15][idx]
+    lam, side, acc, ok = link_selection(kind, idx, front, rear, minv, a_free, lo, hi, ev[1][idx], PROX, MAX_ITER)
     if not ok:
         return NOT_HERE, none_i, none_i, none_f, none_f
     return SELECTED, idx, side, lo, hi
@@ -726,6 +700,7 @@ def apply_unlocks(idx, sel_side, lo, hi, te, ev, gmap, ik, pf, tx, ty, z, side, 
     reset without a transition)``."""
     nrel = 0
     flats = np.empty(idx.size, dtype=np.int64)
+    gq = np.empty(2)
     for q in range(idx.size):
         if sel_side[q] == 0:
             continue
@@ -733,14 +708,13 @@ def apply_unlocks(idx, sel_side, lo, hi, te, ev, gmap, ik, pf, tx, ty, z, side, 
         bound = hi[q] if sel_side[q] > 0 else lo[q]
         S_mod = bound + (1.0 if sel_side[q] > 0 else -1.0) * (1e-9 * abs(bound) + 1e-6)
         inst = buff_inst[j] if side[j] > 0 else draft_inst[j]
-        fm = ev[11][inst] * S_mod  # the force the gear carries (a draft gear: the tension)
-        blo, bhi = ft_bounds(pf, inst, 0, ev[8][inst])
-        if fm - bhi > 0:
-            flats[nrel] = ik[inst, 3]
-            nrel += 1
-        elif blo - fm > 0:
-            flats[nrel] = ik[inst, 3] + 1
-            nrel += 1
+        # its guards at the force it carries there (a draft gear: the tension); the first positive fires
+        locked_guards(pf, inst, 0, ev[8][inst], ev[11][inst] * S_mod, gq, 0)
+        for col in range(2):
+            if gq[col] > 0:
+                flats[nrel] = ik[inst, 3] + col
+                nrel += 1
+                break
     flats = np.sort(flats[:nrel])
     for r in range(nrel):
         code, _, _ = _reset_guard(flats[r], te, ev, gmap, ik, pf, tx, ty, z, side, buff_inst, draft_inst, tree_tmp,
@@ -955,8 +929,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
             for q in range(nc):
                 if not fired[q]:
                     continue
-                inst = gmap[cand[q], 0]
-                if st == SELECTED and inst >= 0 and oute[13][ik[inst, 1]]:
+                if st == SELECTED and _is_exit(cand[q], gmap, ik, oute[13]):
                     continue  # a link exit: the selection took it
                 j = _connection_of(cand[q], gmap, ik)
                 if done[j]:
@@ -1002,7 +975,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                 for q in range(g.size):
                     if g[q] <= 0:
                         continue
-                    if st == SELECTED and q < gmap.shape[0] and gmap[q, 0] >= 0 and out[13][ik[gmap[q, 0], 1]]:
+                    if st == SELECTED and _is_exit(q, gmap, ik, out[13]):
                         continue  # a link exit: the selection took it
                     j = _connection_of(q, gmap, ik)
                     if done[j]:

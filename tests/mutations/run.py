@@ -86,10 +86,10 @@ MUTATIONS = (
              "speed = pipe.emergency_propagation_mps"),
     ), ("tests/cases/test_unguarded_closed_forms.py", "tests/cases/test_braking_closed_form.py")),
     # since 2026-12-21 the reference path and the mode selection put connection forces onto bodies by a
-    # scatter (TrainSystem.body_forces), not through the incidence matrix, which now feeds modal only
+    # scatter (consists.constraints.body_forces), not through the incidence matrix, which now feeds modal only
     Mutation("body_forces_one_short", "connection forces onto bodies one connection short (the scatter)", (
-        Edit("consists/system.py", "- np.bincount(self.rear, weights=S, minlength=self.n))",
-             "- np.bincount(self.rear[:-1], weights=S[:-1], minlength=self.n))"),
+        Edit("consists/constraints.py", "for j in range(S.size):  # every connection onto its two bodies",
+             "for j in range(S.size - 1):  # every connection onto its two bodies"),
     ), ("tests/engine/test_verification.py", "tests/cases/test_braking_closed_form.py")),
     Mutation("stop_margin_lost", "a car coming to rest slides back without the slip guard's margin", (
         Edit("consists/system.py", "c = c + np.where(np.isin(ks, stops_here), fe.eps[ks], 0.0)", "c = c"),
@@ -112,8 +112,8 @@ MUTATIONS = (
     # the mode selection is written once (consists/constraints.py), for the Python loop and the compiled unlocks
     Mutation("unlock_at_the_wrong_line", "the compiled loop's unlock resets a gear leaving at its unloading line as "
              "if it left at its loading line", (
-        Edit("consists/kernel/solver.py", "        if fm - bhi > 0:\n            flats[nrel] = ik[inst, 3]",
-             "        if fm - bhi < 0:\n            flats[nrel] = ik[inst, 3]"),
+        Edit("consists/kernel/solver.py", "                flats[nrel] = ik[inst, 3] + col",
+             "                flats[nrel] = ik[inst, 3] + 1 - col"),
     ), ("tests/engine/test_compiled_loop.py", "tests/engine/test_verification.py")),
     Mutation("selection_link_forces_turned", "the mode selection's free accelerations take the connection forces with "
              "the wrong sign", (
