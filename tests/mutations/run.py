@@ -117,8 +117,8 @@ MUTATIONS = (
     ), ("tests/engine/test_compiled_loop.py", "tests/engine/test_verification.py")),
     Mutation("selection_link_forces_turned", "the mode selection's free accelerations take the connection forces with "
              "the wrong sign", (
-        Edit("consists/constraints.py", "a[i] = minv[i] * (F[i] + (on_front[i] - on_rear[i]))",
-             "a[i] = minv[i] * (F[i] + (on_rear[i] - on_front[i]))"),
+        Edit("consists/constraints.py", "return minv * (F + body_forces(S, front, rear, F.size))",
+             "return minv * (F - body_forces(S, front, rear, F.size))"),
     ), ("tests/engine/test_settle.py", "tests/engine/test_compiled_loop.py", "tests/engine/test_verification.py")),
     Mutation("kink_logged_at_step_end", "a kink kept inside a step is logged at the step's end, not at its instant", (
         Edit("consists/kernel/solver.py", "ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = te, conn[q], codes[q]",
