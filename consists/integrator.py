@@ -621,6 +621,8 @@ class Integrator:
                 # it may shrink the next step, never grow it
                 h *= min(grow, 1.0) if cand.size and kept is None else grow
                 last_progress = self._report(t, t_end, last_progress)
+            if self.progress is not None:  # the end is always reported, however short the run's wall time
+                self.progress(t, t_end)
         except SimulationError as exc:
             status, reason = "incomplete", str(exc)
             # the state the run ended in (modes may have changed since the last sample), unless the compiled
@@ -702,7 +704,8 @@ class Integrator:
         return t, dy, aux, g
 
     def _report(self, t, t_end, last):
-        """Call the progress callback at most every 0.5 s of wall time; returns when it last did."""
+        """Call the progress callback at most every 0.5 s of wall time (and once at the end of the run, in
+        ``run``); returns when it last did."""
         if self.progress is not None and time.perf_counter() - last > 0.5:
             self.progress(t, t_end)
             return time.perf_counter()

@@ -31,9 +31,11 @@ def impact_doc(speed_kmh: float = 7.2, mass_kg: float = 80e3) -> dict:
 
 
 def slow_doc(t_end_s: float = 300.0) -> dict:
-    """Two coupled wagons rolling on: ~0.3 s of wall time per simulated second (max_step 1 ms)."""
+    """Two coupled wagons rolling on, kept slow by max_step 0.1 ms: about 0.4 s of wall time per simulated
+    second with the service's recordings (2026-12-25; 0.05 s at max_step 1 ms, which a faster engine or
+    machine could finish before a test's wait or the 10 s wall-time limit)."""
     return {"scenario": {"name": "slow"}, "run": {"t_end_s": t_end_s, "output_rate_hz": 10},
-            "solver": {"max_step_s": 1e-3},
+            "solver": {"max_step_s": 1e-4},
             "vehicles": {"w": {"kind": "wagon", "mass_kg": 80e3, "length_m": 14, "gear": "spring-buffer-1MN"}},
             "consists": [{"name": "a", "vehicles": ["w", "w"], "speed_kmh": 1.0}]}
 

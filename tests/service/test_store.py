@@ -26,8 +26,8 @@ def test_ids_that_are_not_uuids_never_reach_the_file_system(tmp_path, bad):
 def test_files_appear_only_when_whole(tmp_path):
     """While the run computes, the run folder does not exist yet: the files are written into a hidden
     staging folder beside it, swapped in whole at the end. Progress is reported after each 0.5 s of
-    wall time, so the run must outlast that: the simulated time is doubled until a progress call came
-    (on a fast machine), instead of assuming how long a given run takes."""
+    wall time and at the end of the simulation (before anything is published); the simulated time is
+    doubled until a progress call came, instead of assuming how long a given run takes."""
     doc = impact_doc()
     doc["solver"]["max_step_s"] = 2e-4
     t_end = 3.0
@@ -52,7 +52,19 @@ def test_files_appear_only_when_whole(tmp_path):
     assert s["status"] == "complete"
 
 
+def test_a_short_run_reports_its_end_once_at_least(tmp_path):
+    """However short the run's wall time (the compiled loop may take all of it in one call), the
+    progress callback hears the simulation's end, at ``t == t_end``."""
+    calls = []
+    doc = impact_doc()
+    doc["run"]["t_end_s"] = 0.05
+    run_to_dir(validate(doc), "", tmp_path / "run", lambda t, t_end: calls.append((t, t_end)), rrd=False)
+    assert calls and calls[-1] == (pytest.approx(0.05, abs=1e-12), 0.05)
+
+
 def test_failed_run_publishes_only_its_recording_marked_incomplete(tmp_path):
+    """The progress callback raises at its first call (at the latest the end of the simulation, before
+    the summary and reports are written)."""
     out = tmp_path / "run"
 
     def boom(t, t_end):
