@@ -24,7 +24,7 @@ name = "long run to be stopped"
 t_end_s = 600.0
 output_rate_hz = 50
 [solver]
-max_step_s = 1e-3
+max_step_s = 1e-4  # kept slow by its step (not by the machine), like the service tests' slow run
 [vehicles.w]
 kind = "wagon"
 mass_kg = 80e3
