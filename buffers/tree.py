@@ -537,6 +537,14 @@ def _series_stiffness(pf, i, m, z, um, tx, ty, scratch):
             - _member_force(pf, i, m, z, lo, tx, ty, scratch)) / (um + SERIES_EPS - lo)
 
 
+@njit(cache=True, inline="always")
+def _series_force(pf, i, z, u, ua, ra, tx, ty, scratch):
+    """The series' force at the split ``ua``: the compliant member's (both carry it)."""
+    if ra:
+        return _member_force(pf, i, MEMBER_B, z, u - ua, tx, ty, scratch)
+    return _member_force(pf, i, MEMBER_A, z, ua, tx, ty, scratch)
+
+
 @njit(cache=True)
 def series_stroke(pf, i, z, u, tx, ty, scratch):
     """``(u_A, rigid_A, rigid_B)``: member A's stroke. A rigid member keeps its stroke (``z[i, 1]``,
@@ -557,14 +565,20 @@ def series_strokes(pf, i, z, u, w, tx, ty, scratch):
     """``(u_A, w_A, rigid_A, rigid_B)``: member A's stroke (:func:`series_stroke`) and rate: all of it or
     none when a member is rigid, else split in the ratio of the compliances (``w_A k_A = w_B k_B``)."""
     ua, ra, rb = series_stroke(pf, i, z, u, tx, ty, scratch)
+    return ua, series_rate(pf, i, z, u, w, ua, ra, rb, tx, ty, scratch), ra, rb
+
+
+@njit(cache=True)
+def series_rate(pf, i, z, u, w, ua, ra, rb, tx, ty, scratch):
+    """Member A's stroke rate, given the split ``ua`` (:func:`series_strokes`)."""
     if ra:
-        return ua, 0.0, ra, rb
+        return 0.0
     if rb:
-        return ua, w, ra, rb
+        return w
     ka = _series_stiffness(pf, i, MEMBER_A, z, ua, tx, ty, scratch)
     kb = _series_stiffness(pf, i, MEMBER_B, z, u - ua, tx, ty, scratch)
     ks = ka + kb
-    return ua, w * (kb / ks if ks > 0 else 0.5), ra, rb
+    return w * (kb / ks if ks > 0 else 0.5)
 
 
 @njit(cache=True, inline="always")
@@ -582,7 +596,14 @@ def _snap(f, lo, hi):
 @njit(cache=True)
 def series_guards(pf, i, z, u, w, f, g, go, tx, ty, scratch):
     """The members' guards at their strokes and rates of the split."""
-    ua, wa, ra, rb = series_strokes(pf, i, z, u, w, tx, ty, scratch)
+    ua, ra, rb = series_stroke(pf, i, z, u, tx, ty, scratch)
+    series_guards_at(pf, i, z, u, w, f, g, go, ua, ra, rb, tx, ty, scratch)
+
+
+@njit(cache=True)
+def series_guards_at(pf, i, z, u, w, f, g, go, ua, ra, rb, tx, ty, scratch):
+    """:func:`series_guards` given the split (``ua, ra, rb`` of :func:`series_stroke`)."""
+    wa = series_rate(pf, i, z, u, w, ua, ra, rb, tx, ty, scratch)
     ub = u - ua
     oa, za = _member(pf, i, MEMBER_A)
     ob, zb = _member(pf, i, MEMBER_B)
@@ -602,9 +623,7 @@ def series_guards(pf, i, z, u, w, f, g, go, tx, ty, scratch):
 def tree_force(pf, i, z, u, w, tx, ty, scratch):
     if pf[i, 0] == SERIES:
         ua, ra, rb = series_stroke(pf, i, z, u, tx, ty, scratch)
-        if ra:
-            return _member_force(pf, i, MEMBER_B, z, u - ua, tx, ty, scratch)
-        return _member_force(pf, i, MEMBER_A, z, ua, tx, ty, scratch)
+        return _series_force(pf, i, z, u, ua, ra, tx, ty, scratch)
     return node_force(pf, i, ROOT, z, ROOT, u, w, tx, ty, scratch)
 
 
@@ -660,9 +679,13 @@ def tree_force_guards(pf, i, z, u, w, g, go, ng, active, tx, ty, scratch):
     force does not depend on the stroke rate, each path's force computed once for both (not a series: its
     split: the two calls). The same numbers: without a rigid path a parallel's share of a path is that path's
     force."""
-    if pf[i, 0] == SERIES:
-        f = max(tree_force(pf, i, z, u, w, tx, ty, scratch), 0.0)
-        tree_guards(pf, i, z, u, w, f, g, go, ng, active, tx, ty, scratch)
+    if pf[i, 0] == SERIES:  # the split once, for the force and the guards
+        ua, ra, rb = series_stroke(pf, i, z, u, tx, ty, scratch)
+        f = max(_series_force(pf, i, z, u, ua, ra, tx, ty, scratch), 0.0)
+        for c in range(ng):
+            g[go + c] = NEVER
+        if active:
+            series_guards_at(pf, i, z, u, w, f, g, go, ua, ra, rb, tx, ty, scratch)
         return f
     for c in range(ng):
         g[go + c] = NEVER

@@ -166,7 +166,9 @@ def evaluate_into(t, y, P, D, out, tmp):
             rest_d[j] = rest
         # _instance and _rest written out: calling them here makes this loop about 2x slower (measured,
         # PB1: 11 -> 23 us per evaluation)
-        if kind == TREE and ik[i, 5] == 0 and ik[i, 6] != 0:  # never rigid, rate independent: its guards now
+        if kind == TREE and not a_:  # disengaged: no force, no guards (g is NEVER); a series' split at its rest
+            f = 0.0              # stroke alone cost 6 us (the en15227_s3 obstacle before contact)
+        elif kind == TREE and ik[i, 5] == 0 and ik[i, 6] != 0:  # never rigid, rate independent: its guards now
             f = tree_force_guards(pf, i, z, u, w, g, ik[i, 3], ik[i, 4], a_, tx, ty, scratch)
         elif kind == TREE:  # (its guards after the constraint solve, below: a rigid tree's need its force)
             f = max(tree_force(pf, i, z, u, w, tx, ty, scratch), 0.0)
