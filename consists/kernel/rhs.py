@@ -93,7 +93,16 @@ def _sizes(P):
 def outputs(P):
     """The arrays one evaluation writes (``(dy, S, d, dd, a, F_ext, reaction, g, u, w, f, sgn, active, rigid, lo,
     hi)``, the last three per connection, the five before per element instance), allocated."""
+    return outputs_or_none(P, True)
+
+
+@njit(cache=True)
+def outputs_or_none(P, full):
+    """:func:`outputs`, or (``full`` False) arrays of the same types and length 0: a placeholder that costs
+    next to nothing where an evaluation may not be needed."""
     n, m, ny, q0, ni, ng, nb, na = _sizes(P)
+    k = 1 if full else 0
+    n, m, ny, ni, ng = k * n, k * m, k * ny, k * ni, k * ng
     return (np.empty(ny), np.empty(m), np.empty(m), np.empty(m), np.empty(n), np.empty(n), np.empty(n), np.empty(ng),
             np.empty(ni), np.empty(ni), np.empty(ni), np.empty(ni, dtype=np.int64), np.empty(ni, dtype=np.bool_),
             np.empty(m, dtype=np.bool_), np.empty(m), np.empty(m))
@@ -102,7 +111,15 @@ def outputs(P):
 @njit(cache=True)
 def scratch(P):
     """The scratch arrays of one evaluation (any number of evaluations in turn may share them)."""
+    return scratch_or_none(P, True)
+
+
+@njit(cache=True)
+def scratch_or_none(P, full):
+    """:func:`scratch`, or (``full`` False) arrays of the same types and length 0 (:func:`outputs_or_none`)."""
     n, m, ny, q0, ni, ng, nb, na = _sizes(P)
+    if not full:
+        n = m = ny = q0 = na = nb = 0
     return (np.empty(4), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(q0 - 2 * n - m),
             np.empty(ny - q0), np.empty(na), np.empty(nb), np.empty(n + m))
 

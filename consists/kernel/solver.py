@@ -19,7 +19,7 @@ from drawbar.consists.constraints import (MAX_ITER, PROX, band_cholesky, chain_r
                                          link_selection, project_speeds, rigid_group)
 from drawbar.consists.forces.common import V_EPS_MPS
 
-from .rhs import connection_force, evaluate_into, guard_values, outputs, scratch
+from .rhs import connection_force, evaluate_into, guard_values, outputs, outputs_or_none, scratch, scratch_or_none
 
 A = np.zeros((6, 6))
 for _i, _row in enumerate(_ref._A):
@@ -136,13 +136,16 @@ def _evaluate(t, y, P, D, tmp):
 
 
 @njit(cache=True, inline="always")
-def _guards_at(t, y, cand, P, D, scratch_g, gbuf):
-    """Candidate guards at ``(t, y)`` (new array): from the state alone when they allow it, else from a
-    full evaluation. Returns the values and the number of full evaluations made (0 or 1)."""
+def _guards_at(t, y, cand, P, D, scratch_g, gbuf, local, full, full_tmp):
+    """Candidate guards at ``(t, y)`` (new array): from the state alone when they allow it (``local``), else
+    from a full evaluation into ``full`` (with the scratch ``full_tmp``: both made once per bracket, not
+    per trial point). Returns the values and the number of full evaluations made (0 or 1)."""
     gm = np.empty(cand.size)
-    if guard_values(y, cand, P, D, gm, scratch_g, gbuf):
+    if local:
+        guard_values(y, cand, P, D, gm, scratch_g, gbuf)
         return gm, 0
-    g = _evaluate(t, y, P, D, scratch(P))[7]  # (rare: a held brake or a locked gear among them)
+    evaluate_into(t, y, P, D, full, full_tmp)  # (a held brake or a locked gear among them)
+    g = full[7]
     for q in range(cand.size):
         gm[q] = g[cand[q]]
     return gm, 1
@@ -183,6 +186,7 @@ def bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
     w_prev2, w_prev = 1.0, 1.0
     # from the state alone or not depends on the modes only, not on the state
     local = guard_values(y0, cand, P, D, np.empty(nc), scratch_g, gbuf)
+    full, full_tmp = outputs_or_none(P, not local), scratch_or_none(P, not local)
     rows = _guard_rows(cand, P)
     c7 = np.empty(7)
     yw = y0.copy()  # the trial points' rows (the others stay those of y0, which no guard here reads)
@@ -193,7 +197,7 @@ def bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
             ym = yw
         else:
             ym = dense(y0, K, h, mth, PD)
-        gm, ne = _guards_at(t0 + mth * h, ym, cand, P, D, scratch_g, gbuf)
+        gm, ne = _guards_at(t0 + mth * h, ym, cand, P, D, scratch_g, gbuf, local, full, full_tmp)
         n_eval += ne
         if np.any(gm > 0):
             return mth, dense(y0, K, h, mth, PD) if local else ym, n_eval
@@ -225,7 +229,7 @@ def bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
             ym = yw
         else:
             ym = dense(y0, K, h, mth, PD)
-        gm, ne = _guards_at(t0 + mth * h, ym, cand, P, D, scratch_g, gbuf)
+        gm, ne = _guards_at(t0 + mth * h, ym, cand, P, D, scratch_g, gbuf, local, full, full_tmp)
         n_eval += ne
         if np.any(gm > 0):
             b, gb, fb, yb, have_b = mth, gm, gm.copy(), ym, True

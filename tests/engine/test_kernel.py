@@ -211,9 +211,13 @@ def test_one_evaluation_equals_the_reference(name, doc):
         np.testing.assert_allclose(ak.hi, ar.hi, rtol=1e-12)
         gs = np.maximum(np.abs(g_r), 1.0)
         np.testing.assert_allclose(ak.g / gs, g_r / gs, rtol=0, atol=1e-11, err_msg=f"{name} guards, trial {trial}")
-        for key in system.conns.groups:  # what the resets read
-            for a, b in zip(ak.cache[key], ar.cache[key][:5]):
-                np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-11, atol=1e-9)
+        for key in system.conns.groups:  # what the resets read (the force of an engaged instance only: the
+            active = np.asarray(ar.cache[key][1], bool)  # compiled path skips a disengaged tree's)
+            for q, (a, b) in enumerate(zip(ak.cache[key], ar.cache[key][:5])):
+                a, b = np.asarray(a, float), np.asarray(b, float)
+                if q == 4:
+                    a, b = a[active], b[active]
+                np.testing.assert_allclose(a, b, rtol=1e-11, atol=1e-9)
 
 
 def _both(doc):
