@@ -23,6 +23,8 @@ name = "long run to be killed"
 [run]
 t_end_s = 600.0
 output_rate_hz = 50
+[solver]
+max_step_s = 1e-4  # slow by its step, not by the machine: the train at rest went on too fast (2026-12-25)
 [gears.f]
 model = "friction_theoretical"
 kL_N_per_m = 25.7e6
