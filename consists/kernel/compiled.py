@@ -66,6 +66,8 @@ class _Cache(dict):
 class CompiledSystem:
     """The compiled evaluation of one :class:`TrainSystem` (built by :func:`attach`)."""
 
+    EVENT_CAPACITY = 4096  # events of one advance call (it returns, YIELD, before the buffer could overflow)
+
     def __init__(self, system: TrainSystem, P: tuple):
         self.sys, self.P = system, P
         conns = system.conns
@@ -114,7 +116,7 @@ class CompiledSystem:
         # scratch of the evaluations and steps called from Python (their results are always new arrays)
         self._tmp, self._stage = scratch(P), outputs(P)
         self._yi = np.empty(P[2])  # (P[2]: the state size)
-        cap = 4096  # events of one advance call
+        cap = self.EVENT_CAPACITY
         self._ev = (np.zeros(cap), np.zeros(cap, dtype=np.int64), np.zeros(cap, dtype=np.int64), np.zeros((cap, 3)))
         self._rec = {}  # the recorder's rows of one advance call, by whether a recorder listens (solver._row)
         self._deltas = (np.zeros(cap, dtype=np.int64), np.zeros((cap, width)), np.zeros(cap, dtype=np.int64))

@@ -116,6 +116,37 @@ def test_the_compiled_loop_takes_the_same_steps(name):
         assert slow.counters["scheduled_passed_in_compiled_loop"] == 0
 
 
+def test_a_full_event_buffer_hands_back_and_the_run_goes_on_the_same(monkeypatch):
+    """The compiled loop returns (``YIELD``) before its event buffer could overflow, and the next call
+    goes on where it stopped: with room for 24 events a call instead of 4,096, the run to standstill is
+    the same, bit for bit, only in more calls."""
+    from drawbar.consists.kernel.compiled import CompiledSystem
+
+    doc = CASES["aar freight to standstill"][0]
+    calls = []
+    original = Integrator._advance
+
+    def counted(self, *args, **kwargs):
+        calls.append(CompiledSystem.EVENT_CAPACITY)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(Integrator, "_advance", counted)
+    roomy = _run(doc, True)
+    n_roomy = len(calls)
+    monkeypatch.setattr(CompiledSystem, "EVENT_CAPACITY", 24)
+    tight = _run(doc, True)
+    n_tight = len(calls) - n_roomy
+    assert tight.status == roomy.status == "complete"
+    assert n_tight > n_roomy + len(roomy.events) // 24, (n_tight, n_roomy, len(roomy.events))
+    for key in ("steps", "rejected", "events", "compiled_loop_steps"):
+        assert tight.counters[key] == roomy.counters[key], key
+    assert [(e.t, e.element, e.kind, e.values) for e in tight.events] == \
+        [(e.t, e.element, e.kind, e.values) for e in roomy.events]
+    assert tight.stats == roomy.stats
+    np.testing.assert_array_equal(tight.y, roomy.y)
+    assert tight.energy == roomy.energy
+
+
 def _pair_closed_forms(result, m1, m2, v, kL, kU):
     """V1's closed forms of a two-car impact on a theoretical characteristic (docs/verification.md), 0.1 %:
     peak ``v sqrt(kL mu)``, rebound ``v sqrt(kU/kL)``, dissipated ``(1 - kU/kL) mu v^2 / 2``."""
