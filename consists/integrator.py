@@ -51,6 +51,7 @@ _P = np.array(
 # why the compiled loop (consists.kernel.solver.advance) returned: at a stop, to yield, with a step handed
 # over, for a cascade to settle
 STOP, YIELD, HANDOVER, CASCADE = 0, 1, 2, 3
+LOCK_SPEED = 5  # (why the compiled loop returned: a theoretical gear would lock at a stroke rate, a model error)
 # a step is kept whole across kinks only if no connection's force at its end moved by more than this
 # (relative, floor 1 N) when the modes were relabelled: a relabel must not change the force
 KINK_FORCE_RTOL = 1e-9
@@ -58,6 +59,13 @@ KINK_FORCE_RTOL = 1e-9
 
 class SimulationError(RuntimeError):
     """The run failed numerically (non-finite state, event cascade, energy balance broken)."""
+
+
+def lock_speed_error(connection: str, rate_mps: float, t: float) -> SimulationError:
+    """A locked mode would begin at a stroke rate beyond the tolerance (``Integrator._check_lock_entry``, and
+    the compiled loop's ``LOCK_SPEED``)."""
+    return SimulationError(f"{connection} locked at stroke rate {rate_mps:.3g} m/s at t = {t:.6f} s "
+                           "(a model error: locking needs zero stroke rate)")
 
 
 @dataclass
@@ -343,8 +351,7 @@ class Integrator:
         bad = np.flatnonzero(new_r & (np.abs(aux.dd) > tol))
         if bad.size:
             j = int(bad[0])
-            raise SimulationError(f"{self.sys.conns.names[j]} locked at stroke rate {aux.dd[j]:.3g} m/s at "
-                                  f"t = {aux.t:.6f} s (a model error: locking needs zero stroke rate)")
+            raise lock_speed_error(self.sys.conns.names[j], aux.dd[j], aux.t)
         bad = np.flatnonzero(new_s & (np.abs(aux.v) > tol))
         if bad.size:
             i = int(bad[0])
@@ -561,6 +568,8 @@ class Integrator:
                     passes = schedule[k:q]
                     why, t, y, dy, aux, h, taken, n_pass = self._advance(
                         t, y, dy, aux, h, t_lim, t_end, passes, [passive[ts] for ts in passes])
+                    if why == LOCK_SPEED:  # (t, y: the event's, as the Python loop's settle below fails there)
+                        raise lock_speed_error(s.conns.names[n_pass], h, t)
                     t_stop = passes[n_pass] if n_pass < len(passes) else t_lim  # the next one not taken
                     g = s.guards(aux)
                     if taken is None:  # its steps are done, tracked and sampled
@@ -607,8 +616,8 @@ class Integrator:
                     te = t + th * h
                     self._sample(ye, aux_e)
                     y = ye.copy()
+                    t = te  # (before the settle: a run that fails in it ends at the event)
                     dy, aux, g = self._settle(te, y, fired, aux_e)
-                    t = te
                 else:
                     if opt.refine_peaks:
                         self._peak_samples(t, y, K, h, aux, aux1, 1.0)

@@ -264,7 +264,9 @@ class CompiledSystem:
         ``step`` the ``(y1, K, err, aux1)`` of a step handed over to the caller (``why == HANDOVER``), else
         None. Its events go to ``log`` (one call each, in order); with ``sample`` (a recorder listens), the
         samples of its steps go to ``sample(t, y, a, S, d, dd)``, interleaved with the events as the Python
-        loop sends them. The gears' modes changed by the compiled resets are copied back into their families."""
+        loop sends them. The gears' modes changed by the compiled resets are copied back into their families.
+        ``why == LOCK_SPEED``: a theoretical gear would lock at the stroke rate ``h`` on connection ``passes``,
+        at ``t`` (the caller raises ``integrator.lock_speed_error``, the state there kept)."""
         self.sync()
         ev_t, ev_j, ev_code, ev_v = self._ev
         rec = self._rows(sample is not None)
@@ -311,11 +313,6 @@ class CompiledSystem:
             j = int(ev_j[n_ev - 1]) if n_ev else -1
             raise RuntimeError(f"{conns.names[j] if j >= 0 else 'an element'}: a guard fired that its mode has no "
                                f"transition for (or a lock joined two fixed bodies), at t = {t:.9f} s")
-        if why == LOCK_SPEED:  # as Integrator._check_lock_entry says it
-            from drawbar.consists.integrator import SimulationError
-
-            raise SimulationError(f"{conns.names[int(n_pass)]} locked at stroke rate {h:.3g} m/s at t = {t:.6f} s "
-                                  "(a model error: locking needs zero stroke rate)")
         taken = (y1, K, err, self._aux(t + h, y1, out1)) if why == HANDOVER else None
         codes = ev_code[:n_ev]
         locks = (int(np.count_nonzero(codes == FT_LOCK)),

@@ -366,7 +366,7 @@ def flip_rows(raised, t0, y0, K, h, P, D, PD, tmp, rec, n_ev):
 PEAK_NEAR = _ref.Integrator.PEAK_NEAR
 STOP, YIELD, HANDOVER, CASCADE = _ref.STOP, _ref.YIELD, _ref.HANDOVER, _ref.CASCADE  # why advance returned
 NO_TRANSITION = 4
-LOCK_SPEED = 5  # a theoretical gear would lock at a stroke rate beyond the tolerance (a model error)
+LOCK_SPEED = _ref.LOCK_SPEED  # a theoretical gear would lock at a stroke rate beyond the tolerance (a model error)
 SLACK_CLOSED_BUFF, SLACK_CLOSED_DRAFT, SLACK_OPENED = 101, 102, 103  # advance's event codes of the wrapper
 SCHEDULE_PASSED = 104  # a passive scheduled time stepped through (ev_j: the external force's index)
 

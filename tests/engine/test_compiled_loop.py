@@ -147,6 +147,31 @@ def test_a_full_event_buffer_hands_back_and_the_run_goes_on_the_same(monkeypatch
     assert tight.energy == roomy.energy
 
 
+def test_a_lock_at_a_stroke_rate_fails_the_run_at_the_event_in_both_loops():
+    """A theoretical gear that would lock at a stroke rate beyond ``lock_speed_tol_mps`` is a model error
+    (``Integrator._check_lock_entry``; the compiled loop's ``LOCK_SPEED``). With the tolerance at 1e-300 the
+    first lock fails the run: incomplete with the same reason from both loops, ending at that lock's
+    instant and state (the compiled loop had returned the state of its call's start, t = 0)."""
+    doc = CASES["theoretical gears (locks)"][0]
+    out = {}
+    for compiled_loop in (True, False):
+        sc = validate(copy.deepcopy(doc))
+        system, _ = build(sc)
+        attach(system, "compiled")
+        opt = solver_options(sc)
+        opt.lock_speed_tol_mps = 1e-300
+        integrator = Integrator(system, opt)
+        integrator.compiled_loop = compiled_loop
+        out[compiled_loop] = integrator.run(sc.run.t_end_s)
+    fast, slow = out[True], out[False]
+    assert fast.status == slow.status == "incomplete"
+    assert "locked at stroke rate" in fast.reason and fast.reason == slow.reason
+    assert fast.counters["compiled_loop_steps"] > 0 and fast.counters["steps"] == slow.counters["steps"]
+    assert fast.t_end_s == slow.t_end_s > 0
+    assert f"t = {fast.t_end_s:.6f} s" in fast.reason
+    np.testing.assert_array_equal(fast.y, slow.y)
+
+
 def _pair_closed_forms(result, m1, m2, v, kL, kU):
     """V1's closed forms of a two-car impact on a theoretical characteristic (docs/verification.md), 0.1 %:
     peak ``v sqrt(kL mu)``, rebound ``v sqrt(kU/kL)``, dissipated ``(1 - kU/kL) mu v^2 / 2``."""
