@@ -136,19 +136,23 @@ def _evaluate(t, y, P, D, tmp):
 
 
 @njit(cache=True, inline="always")
-def _guards_at(t, y, cand, P, D, scratch_g, gbuf, local, full, full_tmp):
-    """Candidate guards at ``(t, y)`` (new array): from the state alone when they allow it (``local``), else
-    from a full evaluation into ``full`` (with the scratch ``full_tmp``: both made once per bracket, not
-    per trial point). Returns the values and the number of full evaluations made (0 or 1)."""
+def _trial(t0, y0, K, h, th, PD, cand, P, D, local, rows, c7, yw, scratch_g, gbuf, full, full_tmp):
+    """One trial point of :func:`bracket` at ``th``: the state there and the candidate guards (new array).
+    ``local``: from the state alone, the dense output of the rows they read into ``yw`` (``rows``, ``c7``:
+    :func:`dense_rows`); else the whole dense output and a full evaluation into ``full`` (with the scratch
+    ``full_tmp``: both made once per bracket, not per trial point). Returns ``(state, values, full
+    evaluations made: 0 or 1)``."""
     gm = np.empty(cand.size)
     if local:
-        guard_values(y, cand, P, D, gm, scratch_g, gbuf)
-        return gm, 0
-    evaluate_into(t, y, P, D, full, full_tmp)  # (a held brake or a locked gear among them)
+        dense_rows(y0, K, h, th, PD, rows, c7, yw)
+        guard_values(yw, cand, P, D, gm, scratch_g, gbuf)
+        return yw, gm, 0
+    ym = dense(y0, K, h, th, PD)
+    evaluate_into(t0 + th * h, ym, P, D, full, full_tmp)  # (a held brake or a locked gear among them)
     g = full[7]
     for q in range(cand.size):
         gm[q] = g[cand[q]]
-    return gm, 1
+    return ym, gm, 1
 
 
 @njit(cache=True, inline="always")
@@ -192,12 +196,7 @@ def bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
     yw = y0.copy()  # the trial points' rows (the others stay those of y0, which no guard here reads)
     if np.any(ga >= 0):
         mth = min(tol, 0.5 * b_end)
-        if local:
-            dense_rows(y0, K, h, mth, PD, rows, c7, yw)
-            ym = yw
-        else:
-            ym = dense(y0, K, h, mth, PD)
-        gm, ne = _guards_at(t0 + mth * h, ym, cand, P, D, scratch_g, gbuf, local, full, full_tmp)
+        ym, gm, ne = _trial(t0, y0, K, h, mth, PD, cand, P, D, local, rows, c7, yw, scratch_g, gbuf, full, full_tmp)
         n_eval += ne
         if np.any(gm > 0):
             return mth, dense(y0, K, h, mth, PD) if local else ym, n_eval
@@ -224,12 +223,7 @@ def bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, b_end=1.0):
                     if th < mth:
                         mth = th
             mth = min(max(mth, a + 0.25 * tol), b - 0.25 * tol)
-        if local:
-            dense_rows(y0, K, h, mth, PD, rows, c7, yw)
-            ym = yw
-        else:
-            ym = dense(y0, K, h, mth, PD)
-        gm, ne = _guards_at(t0 + mth * h, ym, cand, P, D, scratch_g, gbuf, local, full, full_tmp)
+        ym, gm, ne = _trial(t0, y0, K, h, mth, PD, cand, P, D, local, rows, c7, yw, scratch_g, gbuf, full, full_tmp)
         n_eval += ne
         if np.any(gm > 0):
             b, gb, fb, yb, have_b = mth, gm, gm.copy(), ym, True
