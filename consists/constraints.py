@@ -423,14 +423,14 @@ def select_modes(kind, idx, front, rear, minv, a_free, lo, hi, ref, prox: float 
     return lam, side, b - L.matvec(L.ab, lam)
 
 
-def select_modes_diagonal(d: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, ref: np.ndarray,
-                          prox: float = PROX):
+@njit(cache=True)
+def select_modes_diagonal(d, b, lo, hi, ref, prox=PROX):
     """:func:`select_modes` for links that share no body (ground links of bodies with no locked
     connection between them): ``A`` is the diagonal ``d``, so each link is its own one-row box LCP,
-    solved in closed form (the same proximal term and bound tolerances)."""
+    solved in closed form (the same proximal term and bound tolerances). Compiled: ``TrainSystem.select_links``
+    and the compiled loop's brake selection (``consists.kernel.solver.brake_selection``) share it."""
     eps = prox * d
     lam = (b + eps * ref) / (d + eps)
-    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
     side = _at_bound(lam, lo, hi, lo >= hi)
     return np.where(side < 0, lo, np.where(side > 0, hi, lam)), side
 

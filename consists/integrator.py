@@ -141,6 +141,7 @@ class Integrator:
         self.n_kinks_in_step = 0  # events that were kinks located inside a step kept whole
         self.n_passed_in_loop = 0  # passive scheduled times the compiled loop stepped through itself
         self.n_locks_in_loop = 0  # theoretical gears' locks the compiled loop applied itself
+        self.n_brakes_in_loop = 0  # braked vehicles' holds, slips and reversals it selected itself
         self.n_unlocks_in_loop = 0  # and their unlocks (the mode selection over their locked groups)
         self._storm_t0, self._storm_i0 = 0.0, 0
         self._deferred: list[Event] | None = None  # the events of the settle under way
@@ -747,6 +748,7 @@ class Integrator:
         self.n_passed_in_loop += n_pass
         self.n_locks_in_loop += locks[0]
         self.n_unlocks_in_loop += locks[1]
+        self.n_brakes_in_loop += locks[2]
         self.n_steps += steps
         self.n_compiled_steps += steps
         self.n_rejected += rejected
@@ -805,6 +807,7 @@ class Integrator:
                       "scheduled_passed_in_compiled_loop": self.n_passed_in_loop,
                       "locks_in_compiled_loop": self.n_locks_in_loop,
                       "unlocks_in_compiled_loop": self.n_unlocks_in_loop,
+                      "brake_events_in_compiled_loop": self.n_brakes_in_loop,
                       "cascade_passes_in_compiled_loop": (int(s.kernel.cascade_passes[0]) if s.kernel is not None
                                                           else 0)},
             stored_J=stored, dissipated_J=dissipated, external_work_J=Wext.copy(),

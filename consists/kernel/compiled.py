@@ -21,10 +21,12 @@ from .rhs import evaluate_into, outputs, scratch
 from .solver import A, B, C, E, PD, advance, bracket, dense, flip_peaks, forces_at, step_into, track_peaks
 from .solver import CASCADE, HANDOVER, LOCK_SPEED, NO_TRANSITION, STOP, YIELD  # noqa: F401  (why advance returned)
 from .solver import NO_SIDE, SCHEDULE_PASSED, SLACK_CLOSED_BUFF, SLACK_CLOSED_DRAFT, SLACK_OPENED
+from .solver import BRAKE_HOLD, BRAKE_REVERSAL, BRAKE_SLIP
 
 # the event kinds advance logs by code: every model's and composite's (buffers.tree), the connection wrapper's
 _EVENT_KINDS = {**TREE_EVENTS, SLACK_CLOSED_BUFF: "slack_closed_buff", SLACK_CLOSED_DRAFT: "slack_closed_draft",
                 SLACK_OPENED: "slack_opened"}
+_BRAKE_EVENTS = {BRAKE_HOLD: "brake_hold", BRAKE_SLIP: "brake_slip", BRAKE_REVERSAL: "brake_reversal"}  # ev_j: the brake
 
 
 def _interruptible(method):
@@ -260,7 +262,8 @@ class CompiledSystem:
         """Steps in compiled code while every event is one it applies itself (``solver.advance``: real friction
         gears' kinks, theoretical gears' locks and unlocks, springs' and trees' events where no part locks, the slack of
         couplings of such gears, the cascades of these, passive scheduled times):
-        ``(why, t, y, dy, aux, h, steps, rejected, evaluations, step, kinks kept inside steps, passes, (locks, unlocks))`` with
+        ``(why, t, y, dy, aux, h, steps, rejected, evaluations, step, kinks kept inside steps, passes, (locks, unlocks,
+        brake events))`` with
         ``step`` the ``(y1, K, err, aux1)`` of a step handed over to the caller (``why == HANDOVER``), else
         None. Its events go to ``log`` (one call each, in order); with ``sample`` (a recorder listens), the
         samples of its steps go to ``sample(t, y, a, S, d, dd)``, interleaved with the events as the Python
@@ -279,18 +282,23 @@ class CompiledSystem:
         # the slack events advance may apply itself: a coupling (not faces that have not coupled yet) whose
         # gears are real friction gears, or theoretical ones where it may lock them
         slack_ok = self._slack_gears[bool(ft_ok)] & (self._in_consist | conns.coupled)
+        # the braked vehicles' stops and slips it may select itself (solver.brake_selection): none while a force
+        # is frozen; with parts that may lock, it returns after a vehicle is held or let go (YIELD), so that the
+        # next call decides anew what it locks
+        brakes_ok = self.brakes is not None and not s.frozen
         passes = np.asarray(passes, dtype=float)
         pass_owner = np.asarray(pass_owner, dtype=np.int64)
         r = advance(t, y, dy, aux.kernel_out, h, t_stop, t_end, passes, pass_owner, opt.max_step_s, max_steps,
                     err_scale, opt.rtol,
                     opt.event_tol_s, opt.refine_peaks, kinks_whole, self.gmap, slack_ok, self.buff_inst, self.draft_inst,
                     self.sys.n, self.P, self.D, A, B, C, E, PD, *peaks, ev_t, ev_j, ev_code, ev_v, sample is not None, rec,
-                    ft_ok, opt.lock_speed_tol_mps, self._reset_ok, self.cascade_passes)
+                    ft_ok, opt.lock_speed_tol_mps, self._reset_ok, self.cascade_passes, brakes_ok, bool(self._lockable))
         why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, inside, n_pass = r
         events = [(q, self._event(q)) for q in range(n_ev)]
         # the modes and sides it ended with (a recorder that evaluates the train while the replay hands it a
         # sample re-syncs the kernel's arrays to that sample's modes)
         z_end, side_end = (self.z.copy(), self._side.copy()) if n_ev else (None, None)
+        held_end, dir_end = (self._held.copy(), self._bdir.copy()) if n_ev else (None, None)
         if n_ev:
             self._synced = None  # the connection set is behind them until the events are applied: sync anew
         try:
@@ -309,6 +317,11 @@ class CompiledSystem:
                 for q in np.flatnonzero(np.isin(ev_code[:n_ev], SHEAR_EVENTS)):
                     conns.sheared_off(int(ev_j[q]))  # (advance returned at once: CASCADE)
                 conns.version += 1
+                if np.isin(ev_code[:n_ev], tuple(_BRAKE_EVENTS)).any():  # held and directions, back into the brakes
+                    np.copyto(self.brakes.held, held_end)
+                    np.copyto(self.brakes.dir, dir_end, casting="unsafe")
+                    s.state_version += 1
+                self.sync()  # (the held bodies' links, for the evaluations handed back)
         if why == NO_TRANSITION:
             j = int(ev_j[n_ev - 1]) if n_ev else -1
             raise RuntimeError(f"{conns.names[j] if j >= 0 else 'an element'}: a guard fired that its mode has no "
@@ -316,7 +329,8 @@ class CompiledSystem:
         taken = (y1, K, err, self._aux(t + h, y1, out1)) if why == HANDOVER else None
         codes = ev_code[:n_ev]
         locks = (int(np.count_nonzero(codes == FT_LOCK)),
-                 int(np.count_nonzero((codes == FT_UNLOCK_LOADING) | (codes == FT_UNLOCK_UNLOADING))))
+                 int(np.count_nonzero((codes == FT_UNLOCK_LOADING) | (codes == FT_UNLOCK_UNLOADING))),
+                 int(np.count_nonzero(np.isin(codes, tuple(_BRAKE_EVENTS)))))
         return why, t, y, dy, self._aux(t, y, out), h, steps, rejected, n_eval, taken, inside, n_pass, locks
 
     def _event(self, q: int) -> Event | None:
@@ -328,6 +342,10 @@ class CompiledSystem:
         if code == SCHEDULE_PASSED:  # the external force names its own event (it changes nothing)
             fe = self.sys.external[j]
             return Event(t=t, element=fe.name, kind=fe.on_schedule(t), values={})
+        if code in _BRAKE_EVENTS:
+            fe = self.brakes
+            return Event(t=t, element=f"{fe.name}:{self.sys.body_names[int(fe.bodies[j])]}", kind=_BRAKE_EVENTS[code],
+                         values={})
         return Event(t=t, element=self.sys.conns.names[j], kind=_EVENT_KINDS[code],
                      values={"force_N": float(ev_v[q, 0]), "stroke_m": float(ev_v[q, 1]),
                              "stroke_rate_mps": float(ev_v[q, 2])})

@@ -16,8 +16,9 @@ from drawbar.buffers.friction_theoretical import FRICTION_THEORETICAL, LOCK as F
 from drawbar.buffers.friction_theoretical import LOADING as FT_LOADING, UNLOADING as FT_UNLOADING, locked_guards
 from drawbar.buffers.tree import SHEAR_EVENTS, tree_engage, tree_reset
 from drawbar.consists.constraints import (MAX_ITER, PROX, band_cholesky, chain_rows, free_accelerations, link_band,
-                                         link_selection, project_speeds, rigid_group)
+                                         link_selection, project_speeds, rigid_group, select_modes_diagonal)
 from drawbar.consists.forces.common import V_EPS_MPS
+from drawbar.consists.forces.pneumatic import brake_capacity, brake_level, shoe_friction
 
 from .rhs import connection_force, evaluate_into, guard_values, outputs, outputs_or_none, scratch, scratch_or_none
 
@@ -363,6 +364,7 @@ NO_TRANSITION = 4
 LOCK_SPEED = _ref.LOCK_SPEED  # a theoretical gear would lock at a stroke rate beyond the tolerance (a model error)
 SLACK_CLOSED_BUFF, SLACK_CLOSED_DRAFT, SLACK_OPENED = 101, 102, 103  # advance's event codes of the wrapper
 SCHEDULE_PASSED = 104  # a passive scheduled time stepped through (ev_j: the external force's index)
+BRAKE_HOLD, BRAKE_SLIP, BRAKE_REVERSAL = 105, 106, 107  # a braked vehicle's event (ev_j: its brake)
 
 
 @njit(cache=True)
@@ -439,7 +441,10 @@ def _connection_of(q, gmap, ik):
 
 @njit(cache=True, inline="always")
 def _is_kink(q, gmap, ik, pf, z):
-    """Connection guard ``q`` is a kink of a real friction gear in its present mode (``friction_real_kink``)."""
+    """Guard ``q`` is a kink of a real friction gear in its present mode (``friction_real_kink``; an external
+    force's guard never is)."""
+    if q >= gmap.shape[0]:
+        return False
     inst = gmap[q, 0]
     return inst >= 0 and ik[inst, 0] == FRICTION_REAL and friction_real_kink(pf, inst, 0, z, 0, gmap[q, 1])
 
@@ -723,11 +728,154 @@ def apply_unlocks(idx, sel_side, lo, hi, te, ev, gmap, ik, pf, tx, ty, z, side, 
     return n_ev, nrel > 0, False
 
 
+STOP_BAND = 1e3  # a sliding braked vehicle whose stop guard fired stops within this many V_EPS_MPS of zero
+
+
+@njit(cache=True)
+def brake_selection(cand, fired, te, ye, ev, P, D):
+    """The mode selection at an instant where braked vehicles come to zero speed or held ones slip (the fired
+    brake guards among ``cand``), as ``Integrator._select_modes`` makes it (``TrainSystem.select_links``,
+    ``apply_selection``, ``PneumaticBrakes.set_static``) where no connection is locked: each such vehicle is
+    a ground link of its own, at its brake force at rest (a stopping one's plus its slip margin), against its
+    acceleration free of the link (``consists.constraints.select_modes_diagonal``, the same compiled code).
+    Returns ``(status, brakes in the selection's order, held after, direction after, event code or 0)``:
+    ``NO_EXIT`` without a fired brake guard, ``SELECTED``, or ``NOT_HERE`` where the Python loop's settle
+    differs from this one (a locked connection anywhere, a brake pipe's valve, a vehicle with two brakes or a
+    fixed one, a speed that jumped across zero, a stop that the selection leaves sliding on), before anything
+    changes."""
+    (n, m, ny, n_conn_g, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
+     ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
+     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
+     tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
+     a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = P
+    held, bdir = D[4], D[5]
+    nb = br_body.size
+    none_i, none_f = np.zeros(0, dtype=np.int64), np.zeros(0)
+    pick = np.zeros(nb, dtype=np.bool_)
+    stop = np.zeros(nb, dtype=np.bool_)
+    any_brake = False
+    for q in range(cand.size):
+        if not fired[q] or cand[q] < n_conn_g:
+            continue
+        any_brake = True
+        b = cand[q] - n_conn_g
+        if b >= nb:
+            return NOT_HERE, none_i, none_i, none_i, none_i  # a valve or distributor of the brake pipe
+        i = br_body[b]
+        if minv[i] == 0.0:
+            return NOT_HERE, none_i, none_i, none_i, none_i
+        if not held[b]:
+            if abs(ye[n + i]) > STOP_BAND * V_EPS_MPS:
+                return NOT_HERE, none_i, none_i, none_i, none_i  # the speed jumped across zero: a reset there
+            stop[b] = True
+        pick[b] = True
+    if not any_brake:
+        return NO_EXIT, none_i, none_i, none_i, none_i
+    for q in range(cand.size):  # a theoretical gear's event beside it may lock: the links then need the Python loop
+        if fired[q] and cand[q] < n_conn_g and gmap[cand[q], 0] >= 0 and ik[gmap[cand[q], 0], 0] == FRICTION_THEORETICAL:
+            return NOT_HERE, none_i, none_i, none_i, none_i
+    rigid = ev[13]
+    for j in range(m):
+        if rigid[j]:
+            return NOT_HERE, none_i, none_i, none_i, none_i  # (groups: the box LCP over their links)
+    count = np.zeros(n, dtype=np.int64)
+    for b in range(nb):
+        count[br_body[b]] += 1
+    # the vehicles in the selection: the fired ones, with every brake standing on one of their bodies
+    for b in range(nb):
+        if pick[b] and count[br_body[b]] > 1:
+            return NOT_HERE, none_i, none_i, none_i, none_i
+    ks = np.flatnonzero(pick)
+    nk = ks.size
+    cyl0 = q0 + a_vol.size + a_jc.shape[0]
+    p_cyl = ye[cyl0:]
+    l0 = br_par[:, 1]
+    F = ev[5].copy()  # the sliding brake force becomes the link's force
+    cap, ref, bodies = np.empty(nk), np.empty(nk), np.empty(nk, dtype=np.int64)
+    reaction = ev[6]
+    for r in range(nk):
+        b = ks[r]
+        i = br_body[b]
+        c = brake_capacity(brake_level(b, te, l0, ra, rd, rT, br_air, p_cyl, a_dp), br_par[b, 0],
+                           shoe_friction(b, br_mu, mu_x, mu_y, 0.0))
+        F[i] += bdir[b] * c
+        if stop[b]:  # a vehicle coming to rest holds up to its slip guard's margin, as a held one
+            c = c + br_par[b, 2]
+        cap[r] = c
+        ref[r] = -reaction[i] if held[b] else bdir[b] * c
+        bodies[r] = i
+    a_free = free_accelerations(F, ev[1], front, rear, minv)
+    order = np.argsort(bodies, kind="mergesort")
+    idx = bodies[order]
+    dg, bf = minv[idx], a_free[idx]
+    lam, side = select_modes_diagonal(dg, bf, -cap[order], cap[order], ref[order])
+    brakes = ks[order]
+    held_after = np.zeros(nk, dtype=np.int64)
+    dir_after = np.zeros(nk, dtype=np.int64)
+    code = np.zeros(nk, dtype=np.int64)
+    for r in range(nk):
+        b = brakes[r]
+        acc = bf[r] - dg[r] * lam[r]
+        direction = int(np.sign(acc))
+        if direction == 0:
+            direction = side[r]
+        hold = side[r] == 0
+        d_new = 0 if hold else (direction if direction != 0 else 1)
+        d0 = int(bdir[b])
+        if stop[b] and not hold and d_new == d0:
+            return NOT_HERE, none_i, none_i, none_i, none_i  # it slides on: reset one by one there
+        held_after[r] = 1 if hold else 0
+        dir_after[r] = d_new
+        if hold and not held[b]:
+            code[r] = BRAKE_HOLD
+        elif not hold and (held[b] or d0 != d_new):
+            code[r] = BRAKE_REVERSAL if stop[b] else BRAKE_SLIP  # (a stop that turns: its speed went through zero)
+    return SELECTED, brakes, held_after, dir_after, code
+
+
+@njit(cache=True)
+def apply_brakes(brakes, held_after, dir_after, code, te, y, P, D, ev_t, ev_j, ev_code, ev_v, n_ev, rec):
+    """Put the selection of :func:`brake_selection` into the brakes (``D``'s held and direction arrays, as
+    ``PneumaticBrakes.set_static``), log its events (a vehicle whose stop turns into a slide back stops at the
+    instant: its speed set to zero, as ``Integrator._settle_modes`` does), and the rigid links anew: the held
+    vehicles' ground links (none locked: the selection's condition), their speeds made zero as
+    ``TrainSystem.project_velocities`` (``consists.constraints.project_speeds``). Returns ``(D, events logged
+    so far, the held set changed)``; the speeds are those of ``y``, changed in place."""
+    n, front, rear, minv, br_body = P[0], P[8], P[9], P[14], P[17]
+    held, bdir = D[4], D[5]
+    changed = False
+    for r in range(brakes.size):
+        b = brakes[r]
+        changed = changed or held[b] != (held_after[r] == 1)
+        held[b] = held_after[r] == 1
+        bdir[b] = dir_after[r]
+        if code[r] == BRAKE_REVERSAL:
+            y[n + br_body[b]] = 0.0
+        if code[r] != 0:
+            ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = te, b, code[r]
+            ev_v[n_ev, 0], ev_v[n_ev, 1], ev_v[n_ev, 2] = 0.0, 0.0, 0.0
+            _delta(rec, n_ev, -1, D[0], NO_SIDE)
+            n_ev += 1
+    if not changed:  # (the held set as it was: no new links, no projection)
+        return D, n_ev, False
+    stuck = np.zeros(n, dtype=np.bool_)
+    for b in range(br_body.size):
+        if held[b] and minv[br_body[b]] > 0.0:
+            stuck[br_body[b]] = True
+    rk, ri = chain_rows(front, rear, np.zeros(0, dtype=np.int64), np.flatnonzero(stuck))
+    rows, bod, sgn, ab = link_band(rk, ri, front, rear, minv)
+    cb, ok = band_cholesky(ab)
+    if rk.size:
+        project_speeds(y[n:2 * n], rows, bod, sgn, cb, minv)
+    return (D[0], D[1], D[2], D[3], D[4], D[5], rk, ri, cb, D[9], D[10], D[11], D[12], D[13], D[14], D[15],
+            D[16]), n_ev, True
+
+
 @njit(cache=True, error_model="numpy")
 def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_steps, sc, rtol, event_tol, refine,
             kinks_whole,
             gmap, slack_ok, buff_inst, draft_inst, n, P, D, A, B, C, E, PD, peak_c, t_c, peak_t, t_t, stroke,
-            ev_t, ev_j, ev_code, ev_v, record, rec, ft_ok, lock_tol, reset_ok, cascade_passes):
+            ev_t, ev_j, ev_code, ev_v, record, rec, ft_ok, lock_tol, reset_ok, cascade_passes, brakes_ok, hold_yields):
     """Steps of ``Integrator.run`` without returning to Python, while every event is a kink of a real
     friction gear (continuous force: ``friction_real`` reversals and returns onto a curve, bottoming),
     the slack of a coupling whose gears are real friction gears (``slack_ok``) closing or opening, or,
@@ -741,7 +889,10 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
     the group stands (a ground link) or the active set cycles: that step is handed over (or, after kinks
     kept inside it, the caller settles at the event, ``CASCADE``). It also takes the events of
     springs and of trees without a part that locks (``reset_ok``) and the slack of couplings of such gears;
-    a shear-off returns ``CASCADE`` at once (the connection set changes).
+    a shear-off returns ``CASCADE`` at once (the connection set changes). With ``brakes_ok``, braked vehicles'
+    stops and slips where nothing is locked are the mode selection of :func:`brake_selection`, applied by
+    :func:`apply_brakes` before the instant's other resets; with ``hold_yields`` (parts that may lock), the
+    call returns (``YIELD``) after the held set changed.
     Each step: Dormand-Prince step and error control, flip peaks, peak tracking; at an event: location,
     the reset (:func:`_reset_guard`: the element's own compiled reset through ``buffers.tree.tree_reset``;
     the connection wrapper's side, the gear engaged from its initial state), one evaluation at the event,
@@ -790,9 +941,15 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
     why = YIELD
     tree_tmp = np.empty(4)  # (tree_reset's scratch)
     p = np.int64(0)  # passes taken
+    n_conn_g = gmap.shape[0]
+    nb = P[17].size
+    yield_now = False
     while True:
         if t >= t_stop - 1e-12:
             why = STOP
+            break
+        if yield_now:  # a vehicle held or let go with parts that may lock: the caller decides their loop anew
+            why = YIELD
             break
         if steps >= max_steps or n_ev + 8 > cap or (record and rec[7][0] > rows_left):
             why = YIELD
@@ -819,8 +976,8 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
         for q in range(g.size):
             if g[q] <= 0 and g1[q] > 0:
                 nc += 1
-                if q >= gmap.shape[0]:  # an external force's guard
-                    kinks = False
+                if q >= n_conn_g:  # an external force's guard: a brake's stop or slip (brake_selection)
+                    kinks = kinks and brakes_ok and q - n_conn_g < nb
                 elif gmap[q, 0] < 0:  # the connection wrapper's (slack) guard
                     kinks = kinks and slack_ok[q // 2]
                 elif ik[gmap[q, 0], 0] == FRICTION_THEORETICAL:  # its resets, its unlocks (the mode selection)
@@ -856,6 +1013,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
             mixed = False
             st, sel_idx, sel_side, sel_lo, sel_hi = NO_EXIT, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), \
                 np.zeros(0), np.zeros(0)
+            bst, b_idx, b_held, b_dir, b_code = NO_EXIT, sel_idx, sel_idx, sel_idx, sel_idx
             if kinks_whole:  # kinks before the earliest other event: relabelled, the step ends at that event
                 nj = 0
                 jumps = np.empty(nc, dtype=np.int64)
@@ -870,7 +1028,8 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                     # locked gears leaving their bounds there: a selection this loop makes, or hand the step over
                     # before anything changes (the Python loop makes the same choice)
                     st, sel_idx, sel_side, sel_lo, sel_hi = unlock_selection(jumps, fired, gmap, ik, oute, P, D)
-                    if st == NOT_HERE or n_ev + nc + sel_idx.size > cap:
+                    bst, b_idx, b_held, b_dir, b_code = brake_selection(jumps, fired, t + th * h, ye, oute, P, D)
+                    if st == NOT_HERE or bst == NOT_HERE or n_ev + nc + sel_idx.size > cap:  # (a brake: one of nc)
                         return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled, p
                     mixed, on, ne, n_ev1 = kinks_before(t, y, K, h, g, out, cand, th, ye, oute, BEFORE_EVENT, event_tol,
                                                         refine, gmap, n, P, D, PD, tmp, peak_c, t_c, peak_t, t_t, stroke,
@@ -885,11 +1044,14 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                         if st == SELECTED:  # in the new modes (NOT_HERE, rare: an active set that cycles, the
                             # caller settles at the event)
                             st, sel_idx, sel_side, sel_lo, sel_hi = unlock_selection(cand, fired, gmap, ik, oute, P, D)
+                        if bst == SELECTED:  # (NOT_HERE: the forces the kinks changed turn a stop another way)
+                            bst, b_idx, b_held, b_dir, b_code = brake_selection(cand, fired, t + th * h, ye, oute, P, D)
             if not mixed:
                 th, ye, oute, fired, ne = _locate(t, y, K, h, g, g1, cand, event_tol / h, P, D, PD, tmp)
                 n_eval += ne
                 st, sel_idx, sel_side, sel_lo, sel_hi = unlock_selection(cand, fired, gmap, ik, oute, P, D)
-                if st == NOT_HERE or n_ev + nc + sel_idx.size > cap:
+                bst, b_idx, b_held, b_dir, b_code = brake_selection(cand, fired, t + th * h, ye, oute, P, D)
+                if st == NOT_HERE or bst == NOT_HERE or n_ev + nc + sel_idx.size > cap:
                     return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled, p
                 if refine:
                     raised = flip_peaks(y, K, h, out[1], out[3], out[13], oute[1], oute[3], oute[13], th, n, P, D, PD,
@@ -901,6 +1063,8 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
             if record:
                 _row(rec, te, ye, oute, n_ev)
             for q in range(nc):  # a lock needs zero stroke rate (Integrator._check_lock_entry)
+                if cand[q] >= n_conn_g:
+                    continue  # (a brake's guard)
                 inst, col = gmap[cand[q], 0], gmap[cand[q], 1]
                 if fired[q] and inst >= 0 and ik[inst, 0] == FRICTION_THEORETICAL:
                     j = _connection_of(cand[q], gmap, ik)
@@ -908,7 +1072,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                     if locks and abs(oute[3][j]) > lock_tol:
                         return (LOCK_SPEED, te, ye, dy, oute, oute[3][j], n_ev, steps, rejected, n_eval, y1, K, err,
                                 out1, straddled, j)
-            if st == NOT_HERE:  # (after kinks kept in the step) the caller settles at the event
+            if st == NOT_HERE or bst == NOT_HERE:  # (after kinks kept in the step) the caller settles at the event
                 t, y, out, dy, g = te, ye.copy(), oute, oute[0], oute[7]
                 steps += 1
                 h *= min(grow, 1.0)
@@ -917,6 +1081,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
             done = np.zeros(side.size, dtype=np.bool_)
             relock = False
             sheared = False  # a coupler left the load path: the connection set changes (handed over)
+            yn = ye.copy()  # the state after the event (a vehicle that stops and turns: its speed zero)
             if st == SELECTED:  # the unlocks first, as Integrator._settle_modes applies the selection
                 n_ev, relock, bad = apply_unlocks(sel_idx, sel_side, sel_lo, sel_hi, te, oute, gmap, ik, pf, tx, ty, z,
                                                   side, buff_inst, draft_inst, tree_tmp, ev_t, ev_j, ev_code, ev_v,
@@ -924,8 +1089,14 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                 if bad:
                     return (NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1,
                             straddled, p)
+            if bst == SELECTED:  # the braked vehicles' selection, as the unlocks before the other resets
+                D, n_ev, held_changed = apply_brakes(b_idx, b_held, b_dir, b_code, te, yn, P, D, ev_t, ev_j, ev_code,
+                                                     ev_v, n_ev, rec)
+                if held_changed and hold_yields:
+                    ft_ok = False  # (no lock with a vehicle held here; the caller's next call chooses)
+                    yield_now = True
             for q in range(nc):
-                if not fired[q]:
+                if not fired[q] or cand[q] >= n_conn_g:  # (a brake's guard: the selection took it)
                     continue
                 if st == SELECTED and _is_exit(cand[q], gmap, ik, oute[13]):
                     continue  # a link exit: the selection took it
@@ -940,7 +1111,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                 if code == 0:
                     return (NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1,
                             straddled, p)
-            t, y = te, ye.copy()
+            t, y = te, yn
             if relock:  # the rigid links anew, and the speeds across them made equal
                 D, ok = _relinked(y, n, P, D)
                 if not ok:

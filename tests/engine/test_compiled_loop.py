@@ -7,7 +7,7 @@ gears' locks, springs and trees of parts that do not lock, the slack of coupling
 every other step back, so the events, their times, the peaks with their times, the
 gear travels, the final state and the energy balance must be *identical*, not close: the same arithmetic
 in the same order. The cases reach every way the loop returns (kinks only, a lock or a brake hold handed
-over, a scheduled input change, a cascade after a reset).
+over, a scheduled input change, a cascade after a reset), and braked cars held or sliding back in it.
 """
 from __future__ import annotations
 
@@ -111,6 +111,10 @@ def test_the_compiled_loop_takes_the_same_steps(name):
         assert slow.counters["unlocks_in_compiled_loop"] == 0
     if "gear_compress" in kinds:  # (after a slack closes onto a coupler stack) a cascade settled in compiled code
         assert fast.counters["cascade_passes_in_compiled_loop"] > 0, fast.counters
+    assert slow.counters["brake_events_in_compiled_loop"] == 0
+    if "brake_hold" in kinds and "lock" not in kinds:  # braked cars stopping with nothing locked: their selection
+        # (held, or sliding back) made in compiled code
+        assert fast.counters["brake_events_in_compiled_loop"] > 0, fast.counters
     if "brake_signal" in kinds:  # the signal's arrivals (nothing to apply) are stepped through in compiled code
         assert fast.counters["scheduled_passed_in_compiled_loop"] > 0, fast.counters
         assert slow.counters["scheduled_passed_in_compiled_loop"] == 0
@@ -138,8 +142,11 @@ def test_a_full_event_buffer_hands_back_and_the_run_goes_on_the_same(monkeypatch
     n_tight = len(calls) - n_roomy
     assert tight.status == roomy.status == "complete"
     assert n_tight > n_roomy + len(roomy.events) // 24, (n_tight, n_roomy, len(roomy.events))
-    for key in ("steps", "rejected", "events", "compiled_loop_steps"):
+    for key in ("steps", "rejected", "events"):
         assert tight.counters[key] == roomy.counters[key], key
+    # a step whose candidate events would not fit in the room left goes to the Python loop (here one, where
+    # braked cars come to rest in quick succession): who takes it differs, not what it gives
+    assert tight.counters["compiled_loop_steps"] >= 0.99 * roomy.counters["compiled_loop_steps"]
     assert [(e.t, e.element, e.kind, e.values) for e in tight.events] == \
         [(e.t, e.element, e.kind, e.values) for e in roomy.events]
     assert tight.stats == roomy.stats
@@ -291,3 +298,54 @@ def test_an_unlock_with_a_standing_braked_car_in_its_group_is_handed_over():
     compliant = int(np.flatnonzero(~out[13] & (side != 0))[0])
     inst = buff_inst[compliant] if side[compliant] > 0 else draft_inst[compliant]
     assert unlock_selection(np.array([ik[inst, 3]], dtype=np.int64), fired, k.gmap, ik, out, P, D)[0] == NO_EXIT
+
+
+def test_the_compiled_brake_selection_holds_within_the_brake_force_and_declines_what_python_settles():
+    """The compiled loop's selection at a braked car's stop (``solver.brake_selection``), against the car's
+    own balance: at zero speed it is held when the force on it without its brake (external forces, the
+    sliding brake force taken out, and its connections) lies within its brake force at rest (plus the
+    slip guard's margin), and slides back when that force pushes it the other way beyond it (one
+    ``brake_reversal``, the brake turned). It declines (``NOT_HERE``, nothing changed) where the Python
+    loop settles differently: a force pushing it on the way it slid (Python resets that stop by itself), a
+    speed that jumped across zero, and any locked connection in the train."""
+    from drawbar.consists.constraints import body_forces
+    from drawbar.consists.kernel.solver import BRAKE_HOLD, BRAKE_REVERSAL, NOT_HERE, SELECTED, brake_selection
+
+    doc = aar_freight()
+    doc["run"]["t_end_s"] = 12.0  # the brakes applied, every car still sliding forwards
+    sc = validate(doc)
+    system, _ = build(sc)
+    assert attach(system, "compiled") == "compiled"
+    result = Integrator(system, solver_options(sc)).run(sc.run.t_end_s)
+    k, br = system.kernel, system.kernel.brakes
+    t, n = float(sc.run.t_end_s), system.n
+    assert not br.held.any() and np.all(br.dir == 1)
+    b = br.nb // 2
+    i = int(br.bodies[b])
+    y = result.y.copy()
+    y[n + i] = 0.0  # car b has come to rest
+    _, aux = k.evaluate(t, y)
+    out, P, D = aux.kernel_out, k.P, k.D
+    cap = float(br.capacity_N(t, np.zeros(br.nb), y[system.q0:])[b]) + float(br.eps[b])
+    free = float(aux.F_ext[i] + br.dir[b] * (cap - br.eps[b]) + body_forces(aux.S, system.front, system.rear, n)[i])
+    assert cap > 0 and abs(free) < cap  # (the train around it decelerates with it: it holds)
+    cand = np.array([k.gmap.shape[0] + b], dtype=np.int64)
+    fired = np.ones(1, dtype=np.bool_)
+    st, brakes, held, direction, code = brake_selection(cand, fired, t, y, out, P, D)
+    assert st == SELECTED and list(brakes) == [b] and held[0] == 1 and direction[0] == 0 and code[0] == BRAKE_HOLD
+    assert not D[4][b]  # (nothing applied yet)
+
+    def pushed(force):  # the same instant with an extra force on the car
+        F = out[5].copy()
+        F[i] += force
+        return brake_selection(cand, fired, t, y, out[:5] + (F,) + out[6:], P, D)
+
+    st, _, held, direction, code = pushed(-(cap + abs(free)) * 1.5)  # backwards beyond its brake force
+    assert st == SELECTED and held[0] == 0 and direction[0] == -1 and code[0] == BRAKE_REVERSAL
+    assert pushed((cap + abs(free)) * 1.5)[0] == NOT_HERE  # forwards, as it slid: Python's own reset
+    y_fast = y.copy()
+    y_fast[n + i] = -1e-3  # across zero at an event instant (a projection), not a stop
+    assert brake_selection(cand, fired, t, y_fast, out, P, D)[0] == NOT_HERE
+    rigid = out[13].copy()
+    rigid[0] = True  # a locked connection anywhere: the group selection with ground links is Python's
+    assert brake_selection(cand, fired, t, y, out[:13] + (rigid,) + out[14:], P, D)[0] == NOT_HERE
