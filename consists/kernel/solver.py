@@ -976,8 +976,9 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
         for q in range(g.size):
             if g[q] <= 0 and g1[q] > 0:
                 nc += 1
-                if q >= n_conn_g:  # an external force's guard: a brake's stop or slip (brake_selection)
-                    kinks = kinks and brakes_ok and q - n_conn_g < nb
+                if q >= n_conn_g:  # an external force's guard: a brake's stop or slip (brake_selection, which
+                    # declines beside any locked connection: such a step goes to Python before it is located)
+                    kinks = kinks and brakes_ok and q - n_conn_g < nb and not out[13].any()
                 elif gmap[q, 0] < 0:  # the connection wrapper's (slack) guard
                     kinks = kinks and slack_ok[q // 2]
                 elif ik[gmap[q, 0], 0] == FRICTION_THEORETICAL:  # its resets, its unlocks (the mode selection)
