@@ -750,7 +750,7 @@ def brake_selection(cand, fired, te, ye, ev, P, D):
      a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = P
     held, bdir = D[4], D[5]
     nb = br_body.size
-    none_i, none_f = np.zeros(0, dtype=np.int64), np.zeros(0)
+    none_i = np.zeros(0, dtype=np.int64)
     pick = np.zeros(nb, dtype=np.bool_)
     stop = np.zeros(nb, dtype=np.bool_)
     any_brake = False
@@ -778,10 +778,9 @@ def brake_selection(cand, fired, te, ye, ev, P, D):
     for j in range(m):
         if rigid[j]:
             return NOT_HERE, none_i, none_i, none_i, none_i  # (groups: the box LCP over their links)
-    count = np.zeros(n, dtype=np.int64)
+    count = np.zeros(n, dtype=np.int64)  # (a vehicle with two brakes: Python's selection is not diagonal there)
     for b in range(nb):
         count[br_body[b]] += 1
-    # the vehicles in the selection: the fired ones, with every brake standing on one of their bodies
     for b in range(nb):
         if pick[b] and count[br_body[b]] > 1:
             return NOT_HERE, none_i, none_i, none_i, none_i
