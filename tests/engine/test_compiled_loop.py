@@ -349,3 +349,42 @@ def test_the_compiled_brake_selection_holds_within_the_brake_force_and_declines_
     rigid = out[13].copy()
     rigid[0] = True  # a locked connection anywhere: the group selection with ground links is Python's
     assert brake_selection(cand, fired, t, y, out[:13] + (rigid,) + out[14:], P, D)[0] == NOT_HERE
+
+
+def test_a_hold_beside_parts_that_may_lock_returns_at_once(monkeypatch):
+    """With theoretical gears in the train, the compiled loop may lock them only while no car is held (a held
+    car's ground link and a locked group need a spanning forest, Python's). So after it holds or lets go a
+    braked car itself (nothing locked at that instant), it returns (``YIELD``) with no step taken after, and
+    the next call decides anew; the run is the Python loop's, bit for bit (the shunting example: theoretical
+    gears, which lock in Python there, at the contacts between the cuts)."""
+    from drawbar.consists.kernel.solver import YIELD
+
+    doc = example("shunting_impact.toml", 4.0)
+    slow = _run(doc, False)
+
+    calls = []
+    original = Integrator._advance
+
+    def watched(self, *args, **kwargs):
+        before = len(self.events)
+        r = original(self, *args, **kwargs)
+        calls.append((r[0], r[1], self.events[before:]))
+        return r
+
+    monkeypatch.setattr(Integrator, "_advance", watched)
+    result = _run(doc, True)
+    assert result.status == slow.status == "complete"
+    assert result.counters["brake_events_in_compiled_loop"] > 0 and slow.counters["brake_events_in_compiled_loop"] == 0
+    assert [(e.t, e.element, e.kind, e.values) for e in result.events] == \
+        [(e.t, e.element, e.kind, e.values) for e in slow.events]
+    for key in ("steps", "rejected", "events"):
+        assert result.counters[key] == slow.counters[key], key
+    assert result.stats == slow.stats
+    np.testing.assert_array_equal(result.y, slow.y)
+    assert {"lock", "brake_hold"} <= {e.kind for e in result.events}
+    held_here = [(why, t, logged) for why, t, logged in calls
+                 if any(e.kind in ("brake_hold", "brake_slip", "brake_reversal") for e in logged)]
+    assert held_here
+    for why, t, logged in held_here:
+        t_brake = max(e.t for e in logged if e.kind.startswith("brake_") and e.kind != "brake_signal")
+        assert why == YIELD and t == t_brake  # (a car held in a call that handed a later step over is not here)
