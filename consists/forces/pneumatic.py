@@ -30,6 +30,9 @@ from .brake_pipe import D_PMAX, P_ATM_PA, BrakePipeAir
 from .common import G_MPS2, V_EPS_MPS
 
 _EPS_REL = 1e-7  # slip threshold above the brake force, relative to the vehicle's weight
+# a sliding vehicle whose stop guard fired has come to rest within this band of zero speed (beyond it, its
+# speed jumped across zero at an event instant): the Python settle and the compiled loop's brake selection
+STOP_BAND_MPS = 1e3 * V_EPS_MPS
 
 
 # --- one braked vehicle ``b``: its level, brake force and guard (the train kernel calls these too) ------
@@ -242,7 +245,7 @@ class PneumaticBrakes(ExternalForce):
     def stopping(self, k: int, v: np.ndarray) -> bool:
         """Sliding braked vehicle ``k``, whose stop guard fired, has come to zero speed (rather than
         jumped across it): whether it stays held or slides back is the mode selection's choice."""
-        return not self.held[k] and abs(v[int(self.bodies[k])]) <= 1e3 * V_EPS_MPS
+        return not self.held[k] and abs(v[int(self.bodies[k])]) <= STOP_BAND_MPS
 
     def standing(self, v: np.ndarray) -> np.ndarray:
         """Braked vehicles (indices into ``bodies``) that may be held now: held, or at zero speed."""

@@ -18,7 +18,7 @@ from drawbar.buffers.tree import SHEAR_EVENTS, tree_engage, tree_reset
 from drawbar.consists.constraints import (MAX_ITER, PROX, band_cholesky, chain_rows, free_accelerations, link_band,
                                          link_selection, project_speeds, rigid_group, select_modes_diagonal)
 from drawbar.consists.forces.common import V_EPS_MPS
-from drawbar.consists.forces.pneumatic import brake_capacity, brake_level, shoe_friction
+from drawbar.consists.forces.pneumatic import STOP_BAND_MPS, brake_capacity, brake_level, shoe_friction
 
 from .rhs import connection_force, evaluate_into, guard_values, outputs, outputs_or_none, scratch, scratch_or_none
 
@@ -728,9 +728,6 @@ def apply_unlocks(idx, sel_side, lo, hi, te, ev, gmap, ik, pf, tx, ty, z, side, 
     return n_ev, nrel > 0, False
 
 
-STOP_BAND = 1e3  # a sliding braked vehicle whose stop guard fired stops within this many V_EPS_MPS of zero
-
-
 @njit(cache=True)
 def brake_selection(cand, fired, te, ye, ev, P, D):
     """The mode selection at an instant where braked vehicles come to zero speed or held ones slip (the fired
@@ -765,7 +762,7 @@ def brake_selection(cand, fired, te, ye, ev, P, D):
         if minv[i] == 0.0:
             return NOT_HERE, none_i, none_i, none_i, none_i
         if not held[b]:
-            if abs(ye[n + i]) > STOP_BAND * V_EPS_MPS:
+            if abs(ye[n + i]) > STOP_BAND_MPS:
                 return NOT_HERE, none_i, none_i, none_i, none_i  # the speed jumped across zero: a reset there
             stop[b] = True
         pick[b] = True
