@@ -404,7 +404,9 @@ def bench_crash(quick: bool) -> dict:
     base = 1e6 * wall / (system.n * pb1.t_end_s)
     rows = []
     for name, doc in crash_docs(quick).items():
-        result, system, wall = _best(doc)
+        # a crash preset runs in tens of milliseconds: the best of 7 (of 2 for the trains), so that one slow
+        # spell of the machine does not set its ratio
+        result, system, wall = _best(doc, 7 if name.startswith("en15227") else 2)
         cost = 1e6 * wall / (system.n * result.t_end_s)
         rows.append({"case": name, "kernel": result.kernel, "vehicles": system.n, "sim_s": result.t_end_s,
                      "wall_s": wall, "events": len(result.events), "us_per_vehicle_sim_s": cost,
