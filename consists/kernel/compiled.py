@@ -299,6 +299,7 @@ class CompiledSystem:
         # sample re-syncs the kernel's arrays to that sample's modes)
         z_end, side_end = (self.z.copy(), self._side.copy()) if n_ev else (None, None)
         held_end, dir_end = (self._held.copy(), self._bdir.copy()) if n_ev else (None, None)
+        n_brake = int(np.count_nonzero(np.isin(ev_code[:n_ev], tuple(_BRAKE_EVENTS))))
         if n_ev:
             self._synced = None  # the connection set is behind them until the events are applied: sync anew
         try:
@@ -317,7 +318,7 @@ class CompiledSystem:
                 for q in np.flatnonzero(np.isin(ev_code[:n_ev], SHEAR_EVENTS)):
                     conns.sheared_off(int(ev_j[q]))  # (advance returned at once: CASCADE)
                 conns.version += 1
-                if np.isin(ev_code[:n_ev], tuple(_BRAKE_EVENTS)).any():  # held and directions, back into the brakes
+                if n_brake:  # held and directions, back into the brakes
                     np.copyto(self.brakes.held, held_end)
                     np.copyto(self.brakes.dir, dir_end, casting="unsafe")
                     s.state_version += 1
@@ -329,8 +330,7 @@ class CompiledSystem:
         taken = (y1, K, err, self._aux(t + h, y1, out1)) if why == HANDOVER else None
         codes = ev_code[:n_ev]
         locks = (int(np.count_nonzero(codes == FT_LOCK)),
-                 int(np.count_nonzero((codes == FT_UNLOCK_LOADING) | (codes == FT_UNLOCK_UNLOADING))),
-                 int(np.count_nonzero(np.isin(codes, tuple(_BRAKE_EVENTS)))))
+                 int(np.count_nonzero((codes == FT_UNLOCK_LOADING) | (codes == FT_UNLOCK_UNLOADING))), n_brake)
         return why, t, y, dy, self._aux(t, y, out), h, steps, rejected, n_eval, taken, inside, n_pass, locks
 
     def _event(self, q: int) -> Event | None:

@@ -557,12 +557,14 @@ def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_
 
 
 @njit(cache=True)
-def relink(z, side, ik, front, rear, minv):
-    """The rigid links after a theoretical gear locked in the compiled loop: the locked connections in
-    chain order, the band of ``A = T_R M^-1 T_R^T`` and its factor, as ``TrainSystem._rigid_solver``
-    builds them with ``consists.constraints.chain_rows``, ``Links`` (``link_band``) and ``band_cholesky``
-    when no body is held or fixed (the only case the loop takes). Returns ``(kinds, indices, factor, rows,
-    bodies, signs, ok)``: the last three are ``T_R``'s triplets (``link_band``)."""
+def relink(z, side, ik, front, rear, minv, held_bodies):
+    """The rigid links after the compiled loop changed them (a theoretical gear locked or unlocked, a braked
+    vehicle held or let go): the locked connections and the held vehicles' ground links in chain order, the
+    band of ``A = T_R M^-1 T_R^T`` and its factor, as ``TrainSystem._rigid_solver`` builds them with
+    ``consists.constraints.chain_rows``, ``Links`` (``link_band``) and ``band_cholesky`` where no locked
+    group is held to the ground (the only case the loop takes: it locks nothing while a vehicle is held, and
+    holds none beside a locked connection). Returns ``(kinds, indices, factor, rows, bodies, signs, ok)``:
+    the last three are ``T_R``'s triplets (``link_band``)."""
     m = side.size
     rigid = np.zeros(m, dtype=np.bool_)
     for i in range(ik.shape[0]):
@@ -570,7 +572,7 @@ def relink(z, side, ik, front, rear, minv):
             j, role = ik[i, 1], ik[i, 2]
             if side[j] != 0 and (role == 0 or role == side[j]):
                 rigid[j] = True
-    rk, ri = chain_rows(front, rear, np.flatnonzero(rigid), np.zeros(0, dtype=np.int64))
+    rk, ri = chain_rows(front, rear, np.flatnonzero(rigid), held_bodies)
     rows, bod, sgn, ab = link_band(rk, ri, front, rear, minv)
     cb, ok = band_cholesky(ab)  # (not ok where a locked connection joins two fixed bodies)
     return rk, ri, cb, rows, bod, sgn, ok
@@ -578,9 +580,15 @@ def relink(z, side, ik, front, rear, minv):
 
 @njit(cache=True)
 def _relinked(y, n, P, D):
-    """After the rigid links changed: the mode arrays ``D`` with the new links (:func:`relink`), the
-    relative speeds across them removed from ``y`` in place (``project_speeds``). Returns ``(D, ok)``."""
-    rk, ri, cb, rows, bod, sgn, ok = relink(D[0], D[1], P[4], P[8], P[9], P[14])
+    """After the rigid links changed: the mode arrays ``D`` with the new links (:func:`relink`; the held
+    vehicles' ground links from ``D``'s held flags, as ``TrainSystem._stuck``), the relative speeds across
+    them removed from ``y`` in place (``project_speeds``). Returns ``(D, ok)``."""
+    n_, minv, br_body, held = P[0], P[14], P[17], D[4]
+    stuck = np.zeros(n_, dtype=np.bool_)
+    for b in range(br_body.size):
+        if held[b] and minv[br_body[b]] > 0.0:
+            stuck[br_body[b]] = True
+    rk, ri, cb, rows, bod, sgn, ok = relink(D[0], D[1], P[4], P[8], P[9], minv, np.flatnonzero(stuck))
     if ok:
         project_speeds(y[n:2 * n], rows, bod, sgn, cb, P[14])
     return (D[0], D[1], D[2], D[3], D[4], D[5], rk, ri, cb, D[9], D[10], D[11], D[12], D[13], D[14], D[15],
@@ -771,10 +779,8 @@ def brake_selection(cand, fired, te, ye, ev, P, D):
     for q in range(cand.size):  # a theoretical gear's event beside it may lock: the links then need the Python loop
         if fired[q] and cand[q] < n_conn_g and gmap[cand[q], 0] >= 0 and ik[gmap[cand[q], 0], 0] == FRICTION_THEORETICAL:
             return NOT_HERE, none_i, none_i, none_i, none_i
-    rigid = ev[13]
-    for j in range(m):
-        if rigid[j]:
-            return NOT_HERE, none_i, none_i, none_i, none_i  # (groups: the box LCP over their links)
+    if ev[13].any():
+        return NOT_HERE, none_i, none_i, none_i, none_i  # a locked connection (groups: the box LCP over their links)
     count = np.zeros(n, dtype=np.int64)  # (a vehicle with two brakes: Python's selection is not diagonal there)
     for b in range(nb):
         count[br_body[b]] += 1
@@ -832,12 +838,10 @@ def brake_selection(cand, fired, te, ye, ev, P, D):
 @njit(cache=True)
 def apply_brakes(brakes, held_after, dir_after, code, te, y, P, D, ev_t, ev_j, ev_code, ev_v, n_ev, rec):
     """Put the selection of :func:`brake_selection` into the brakes (``D``'s held and direction arrays, as
-    ``PneumaticBrakes.set_static``), log its events (a vehicle whose stop turns into a slide back stops at the
-    instant: its speed set to zero, as ``Integrator._settle_modes`` does), and the rigid links anew: the held
-    vehicles' ground links (none locked: the selection's condition), their speeds made zero as
-    ``TrainSystem.project_velocities`` (``consists.constraints.project_speeds``). Returns ``(D, events logged
-    so far, the held set changed)``; the speeds are those of ``y``, changed in place."""
-    n, front, rear, minv, br_body = P[0], P[8], P[9], P[14], P[17]
+    ``PneumaticBrakes.set_static``) and log its events (a vehicle whose stop turns into a slide back stops at
+    the instant: its speed in ``y`` set to zero, as ``Integrator._settle_modes`` does). Returns ``(events
+    logged so far, the held set changed)``: then the caller rebuilds the links (:func:`_relinked`)."""
+    n, br_body = P[0], P[17]
     held, bdir = D[4], D[5]
     changed = False
     for r in range(brakes.size):
@@ -852,19 +856,7 @@ def apply_brakes(brakes, held_after, dir_after, code, te, y, P, D, ev_t, ev_j, e
             ev_v[n_ev, 0], ev_v[n_ev, 1], ev_v[n_ev, 2] = 0.0, 0.0, 0.0
             _delta(rec, n_ev, -1, D[0], NO_SIDE)
             n_ev += 1
-    if not changed:  # (the held set as it was: no new links, no projection)
-        return D, n_ev, False
-    stuck = np.zeros(n, dtype=np.bool_)
-    for b in range(br_body.size):
-        if held[b] and minv[br_body[b]] > 0.0:
-            stuck[br_body[b]] = True
-    rk, ri = chain_rows(front, rear, np.zeros(0, dtype=np.int64), np.flatnonzero(stuck))
-    rows, bod, sgn, ab = link_band(rk, ri, front, rear, minv)
-    cb, ok = band_cholesky(ab)
-    if rk.size:
-        project_speeds(y[n:2 * n], rows, bod, sgn, cb, minv)
-    return (D[0], D[1], D[2], D[3], D[4], D[5], rk, ri, cb, D[9], D[10], D[11], D[12], D[13], D[14], D[15],
-            D[16]), n_ev, True
+    return n_ev, changed
 
 
 @njit(cache=True, error_model="numpy")
@@ -1087,8 +1079,9 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                     return (NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1,
                             straddled, p)
             if bst == SELECTED:  # the braked vehicles' selection, as the unlocks before the other resets
-                D, n_ev, held_changed = apply_brakes(b_idx, b_held, b_dir, b_code, te, yn, P, D, ev_t, ev_j, ev_code,
-                                                     ev_v, n_ev, rec)
+                n_ev, held_changed = apply_brakes(b_idx, b_held, b_dir, b_code, te, yn, P, D, ev_t, ev_j, ev_code,
+                                                  ev_v, n_ev, rec)
+                relock = relock or held_changed  # (their ground links anew, below)
                 if held_changed and hold_yields:
                     ft_ok = False  # (no lock with a vehicle held here; the caller's next call chooses)
                     yield_now = True
