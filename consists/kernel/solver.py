@@ -94,34 +94,41 @@ def step_into(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E, K, yi, y1, stage, out1
     ny = y.size
     for q in range(ny):
         K[0, q] = dy[q]
+    # each sum is taken stage by stage over the whole state (the same terms in the same order for every
+    # state as one sum per state: the same values), so that the inner loops run over contiguous rows
     for i in range(1, 6):
         for q in range(ny):
-            acc = y[q]
-            for j in range(i):
-                acc += (h * A[i, j]) * K[j, q]
-            yi[q] = acc
+            yi[q] = y[q]
+        for j in range(i):
+            c = h * A[i, j]
+            for q in range(ny):
+                yi[q] += c * K[j, q]
         evaluate_into(t + C[i] * h, yi, P, D, stage, tmp)
         dyi = stage[0]
         for q in range(ny):
             K[i, q] = dyi[q]
     for q in range(ny):
-        acc = y[q]
-        for j in range(6):
-            if B[j] != 0.0:
-                acc += (h * B[j]) * K[j, q]
-        y1[q] = acc
+        y1[q] = y[q]
+    for j in range(6):
+        if B[j] != 0.0:
+            c = h * B[j]
+            for q in range(ny):
+                y1[q] += c * K[j, q]
     evaluate_into(t + h, y1, P, D, out1, tmp)
     dy1 = out1[0]
     for q in range(ny):
         K[6, q] = dy1[q]
+    e = yi  # (scratch from here on)
+    for q in range(ny):
+        e[q] = 0.0
+    for s in range(7):
+        c = E[s]
+        for q in range(ny):
+            e[q] += c * K[s, q]
     err = 0.0
     for q in range(ny):  # positions, speeds and the external forces' states (the work integrals: sc = inf)
-        e = 0.0
-        for s in range(7):
-            e += E[s] * K[s, q]
-        e = abs(h * e)
         scale = sc[q] + (rtol * abs(y[q]) if q >= n else 0.0)
-        r = e / scale
+        r = abs(h * e[q]) / scale
         if r > err or r != r:
             err = r
     return err
