@@ -164,12 +164,12 @@ def _trial(t0, y0, K, h, th, PD, cand, P, D, local, rows, c7, yw, scratch_g, gbu
 
 
 @njit(cache=True, inline="always")
-def _locate(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, tmp):
+def _locate(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, tmp, out_b):
     """Earliest upward crossing among the candidate guards on theta in (0, 1]: :func:`bracket`, then one
-    full evaluation at the crossing (``CompiledSystem.locate`` from Python). Returns ``(theta, y,
-    evaluation, fired mask, full evaluations)``."""
+    full evaluation at the crossing into ``out_b`` (from :func:`~consists.kernel.rhs.outputs`;
+    ``CompiledSystem.locate`` from Python). Returns ``(theta, y, evaluation, fired mask, full evaluations)``."""
     b, yb, n_eval = bracket(t0, y0, K, h, g0, g1, cand, tol, P, D, PD, 1.0)
-    out_b = _evaluate(t0 + b * h, yb, P, D, tmp)
+    evaluate_into(t0 + b * h, yb, P, D, out_b, tmp)
     return b, yb, out_b, out_b[7][cand] > 0, n_eval + 1
 
 
@@ -930,6 +930,9 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
     yi = np.empty(ny)
     stage, tmp = outputs(P), scratch(P)
     ws0, ws1 = outputs(P), outputs(P)
+    # an event's two evaluations, at the crossing (before its resets) and after them: written anew at each
+    # event, when the previous event's are no longer read (the caller's own evaluation is never written)
+    at_event, after_event = outputs(P), outputs(P)
     ys0, ys1 = np.empty(ny), np.empty(ny)
     nxt = 0
     y1, err, out1 = y, 0.0, out
@@ -1019,7 +1022,8 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                         nj += 1
                 if 0 < nj < nc:
                     jumps = jumps[:nj].copy()
-                    th, ye, oute, fired, ne = _locate(t, y, K, h, g, g1, jumps, event_tol / h, P, D, PD, tmp)
+                    th, ye, oute, fired, ne = _locate(t, y, K, h, g, g1, jumps, event_tol / h, P, D, PD, tmp,
+                                                       at_event)
                     n_eval += ne
                     # locked gears leaving their bounds there: a selection this loop makes, or hand the step over
                     # before anything changes (the Python loop makes the same choice)
@@ -1043,7 +1047,8 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                         if bst == SELECTED:  # (NOT_HERE: the forces the kinks changed turn a stop another way)
                             bst, b_idx, b_held, b_dir, b_code = brake_selection(cand, fired, t + th * h, ye, oute, P, D)
             if not mixed:
-                th, ye, oute, fired, ne = _locate(t, y, K, h, g, g1, cand, event_tol / h, P, D, PD, tmp)
+                th, ye, oute, fired, ne = _locate(t, y, K, h, g, g1, cand, event_tol / h, P, D, PD, tmp,
+                                                       at_event)
                 n_eval += ne
                 st, sel_idx, sel_side, sel_lo, sel_hi = unlock_selection(cand, fired, gmap, ik, oute, P, D)
                 bst, b_idx, b_held, b_dir, b_code = brake_selection(cand, fired, t + th * h, ye, oute, P, D)
@@ -1114,7 +1119,8 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                 if not ok:
                     return (NO_TRANSITION, te, ye, dy, oute, h, n_ev, steps, rejected, n_eval, y1, K, err, out1,
                             straddled, p)
-            out = _evaluate(t, y, P, D, tmp)
+            evaluate_into(t, y, P, D, after_event, tmp)  # (the evaluation it replaces, at the step's start, is done)
+            out = after_event
             n_eval += 1
             g = out[7]
             steps += 1
