@@ -603,15 +603,22 @@ class Integrator:
                     t, y, (dy, aux, g) = t + h, y1, kept
                 elif cand.size:
                     mixed = None
+                    located = False  # the earliest event is the one located among the other events
                     if self.kinks_whole:  # kinks before the earliest other event: relabelled, the step ends there
                         jumps = np.array([c for c in cand if not s.is_kink(int(c))], dtype=np.int64)
                         if 0 < jumps.size < cand.size:
                             th, ye, aux_e, fired = self._locate(t, y, K, h, g, g1, jumps)
-                            mixed = self._kinks_before(t, y, K, h, g, cand, th, ye, aux_e, False, aux)
-                            if mixed is not None:
-                                aux_e = mixed[1]
+                            g_e = s.guards(aux_e)
+                            # no kink crossed before it: it is the step's earliest event, as a location over all
+                            # of them finds it (the compiled loop makes the same test, solver.advance)
+                            located = not any(g_e[c] > 0 and s.is_kink(int(c)) for c in cand)
+                            if not located:
+                                mixed = self._kinks_before(t, y, K, h, g, cand, th, ye, aux_e, False, aux)
+                                if mixed is not None:
+                                    aux_e = mixed[1]
                     if mixed is None:
-                        th, ye, aux_e, fired = self._locate(t, y, K, h, g, g1, cand)
+                        if not located:
+                            th, ye, aux_e, fired = self._locate(t, y, K, h, g, g1, cand)
                         if opt.refine_peaks:
                             self._peak_samples(t, y, K, h, aux, aux_e, th)
                     te = t + th * h

@@ -1013,6 +1013,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
             st, sel_idx, sel_side, sel_lo, sel_hi = NO_EXIT, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), \
                 np.zeros(0), np.zeros(0)
             bst, b_idx, b_held, b_dir, b_code = NO_EXIT, sel_idx, sel_idx, sel_idx, sel_idx
+            located = False  # the earliest event is the one located among the other events
             if kinks_whole:  # kinks before the earliest other event: relabelled, the step ends at that event
                 nj = 0
                 jumps = np.empty(nc, dtype=np.int64)
@@ -1031,6 +1032,14 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                     bst, b_idx, b_held, b_dir, b_code = brake_selection(jumps, fired, t + th * h, ye, oute, P, D)
                     if st == NOT_HERE or bst == NOT_HERE or n_ev + nc + sel_idx.size > cap:  # (a brake: one of nc)
                         return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled, p
+                    crossed = False  # a kink before it (its guard positive there)
+                    for q in range(nc):
+                        crossed = crossed or (oute[7][cand[q]] > 0 and _is_kink(cand[q], gmap, ik, pf, z))
+                    if not crossed:  # none: it is the step's earliest event, as a location over all of them finds
+                        located = True  # it (the Python loop makes the same test, Integrator.run)
+                        cand = jumps
+                        nc = nj
+                if 0 < nj < nc:  # (after the kinks' test above: some kink crossed before it)
                     mixed, on, ne, n_ev1 = kinks_before(t, y, K, h, g, out, cand, th, ye, oute, BEFORE_EVENT, event_tol,
                                                         refine, gmap, n, P, D, PD, tmp, peak_c, t_c, peak_t, t_t, stroke,
                                                         ev_t, ev_j, ev_code, ev_v, n_ev, record, rec)
@@ -1047,13 +1056,14 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                         if bst == SELECTED:  # (NOT_HERE: the forces the kinks changed turn a stop another way)
                             bst, b_idx, b_held, b_dir, b_code = brake_selection(cand, fired, t + th * h, ye, oute, P, D)
             if not mixed:
-                th, ye, oute, fired, ne = _locate(t, y, K, h, g, g1, cand, event_tol / h, P, D, PD, tmp,
-                                                       at_event)
-                n_eval += ne
-                st, sel_idx, sel_side, sel_lo, sel_hi = unlock_selection(cand, fired, gmap, ik, oute, P, D)
-                bst, b_idx, b_held, b_dir, b_code = brake_selection(cand, fired, t + th * h, ye, oute, P, D)
-                if st == NOT_HERE or bst == NOT_HERE or n_ev + nc + sel_idx.size > cap:
-                    return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled, p
+                if not located:
+                    th, ye, oute, fired, ne = _locate(t, y, K, h, g, g1, cand, event_tol / h, P, D, PD, tmp,
+                                                           at_event)
+                    n_eval += ne
+                    st, sel_idx, sel_side, sel_lo, sel_hi = unlock_selection(cand, fired, gmap, ik, oute, P, D)
+                    bst, b_idx, b_held, b_dir, b_code = brake_selection(cand, fired, t + th * h, ye, oute, P, D)
+                    if st == NOT_HERE or bst == NOT_HERE or n_ev + nc + sel_idx.size > cap:
+                        return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled, p
                 if refine:
                     raised = flip_peaks(y, K, h, out[1], out[3], out[13], oute[1], oute[3], oute[13], th, n, P, D, PD,
                                         peak_c, t_c, peak_t, t_t, stroke, t)
