@@ -148,10 +148,12 @@ def baseline_solve_ivp(doc: dict, t_end: float, compiled: bool = False) -> float
 
 # --- benchmarks ----------------------------------------------------------------------------------------
 def _baselines(doc: dict, t_base: float, wall_short: float) -> dict:
-    """solve_ivp over ``t_base`` s with either evaluation, and the engine's ratios against them."""
+    """solve_ivp over ``t_base`` s with either evaluation (the shortest of 2 runs with the numpy one, of 3
+    with the compiled one: a single run swung 2x between bench runs, as the engine's best of 2 does not),
+    and the engine's ratios against them."""
     out = {}
     for tag, compiled in (("numpy", False), ("compiled", True)):
-        b = baseline_solve_ivp(doc, t_base, compiled)
+        b = min(baseline_solve_ivp(doc, t_base, compiled) for _ in range(3 if compiled else 2))
         out[f"baseline_{tag}_rhs_wall_s"] = b
         out[f"speedup_vs_{tag}_rhs_same_interval"] = b / wall_short
     return out
@@ -212,7 +214,7 @@ def bench_pb1(quick: bool) -> dict:
     t_base = 0.5 if quick else 2.0
     short = copy.deepcopy(doc)
     short["run"]["t_end_s"] = t_base
-    _, _, wall_short = _run(short)  # the engine over the baseline's interval, for a like-for-like ratio
+    _, _, wall_short = _best(short, 3)  # the engine over the baseline's interval, for a like-for-like ratio
     base = _baselines(doc, t_base, wall_short)
     v = system.split(result.y)[1]
     return {
