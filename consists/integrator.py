@@ -114,6 +114,9 @@ class Integrator:
     PEAK_NEAR = 0.7  # extra samples inside a step only where a force is within 30 % of its peak so far
     compiled_loop = True  # False: every step through Python even where the compiled loop could take it
     kinks_whole = True  # False: a kink ends its step like any event (for comparisons)
+    # False: a step's earliest event is located again over every candidate even where the location among
+    # its other events already found it (no kink crossed before it): the old way, for comparisons
+    locate_once = True
     def __init__(self, system: TrainSystem, options: SolverOptions | None = None,
                  recorder: Recorder | None = None, progress=None):
         self.sys = system
@@ -611,7 +614,7 @@ class Integrator:
                             g_e = s.guards(aux_e)
                             # no kink crossed before it: it is the step's earliest event, as a location over all
                             # of them finds it (the compiled loop makes the same test, solver.advance)
-                            located = not any(g_e[c] > 0 and s.is_kink(int(c)) for c in cand)
+                            located = self.locate_once and not any(g_e[c] > 0 and s.is_kink(int(c)) for c in cand)
                             if not located:
                                 mixed = self._kinks_before(t, y, K, h, g, cand, th, ye, aux_e, False, aux)
                                 if mixed is not None:
@@ -749,7 +752,8 @@ class Integrator:
         counters added. Returns ``(why, t, y, dy, aux, h, taken, passes taken)``."""
         peaks = (self._peak_c, self._t_c, self._peak_t, self._t_t, self._stroke)
         why, t, y, dy, aux, h, steps, rejected, n_eval, taken, inside, n_pass, locks = self.sys.kernel.advance(
-            t, y, dy, aux, h, t_stop, t_end, self.opt, self.err_scale, peaks, self.kinks_whole, passes=passes,
+            t, y, dy, aux, h, t_stop, t_end, self.opt, self.err_scale, peaks, self.kinks_whole, self.locate_once,
+            passes=passes,
             pass_owner=owners, log=self._log, sample=self._send if self._listening else None)
         self.n_kinks_in_step += inside
         self.n_passed_in_loop += n_pass

@@ -257,7 +257,8 @@ class CompiledSystem:
         upto(len(events))
 
     @_interruptible
-    def advance(self, t, y, dy, aux, h, t_stop, t_end, opt, err_scale, peaks, kinks_whole=True, max_steps=2000,
+    def advance(self, t, y, dy, aux, h, t_stop, t_end, opt, err_scale, peaks, kinks_whole=True, locate_once=True,
+                max_steps=2000,
                 passes=(), pass_owner=(), log=None, sample=None):
         """Steps in compiled code while every event is one it applies itself (``solver.advance``: real friction
         gears' kinks, theoretical gears' locks and unlocks, springs' and trees' events where no part locks, the slack of
@@ -290,7 +291,8 @@ class CompiledSystem:
         pass_owner = np.asarray(pass_owner, dtype=np.int64)
         r = advance(t, y, dy, aux.kernel_out, h, t_stop, t_end, passes, pass_owner, opt.max_step_s, max_steps,
                     err_scale, opt.rtol,
-                    opt.event_tol_s, opt.refine_peaks, kinks_whole, self.gmap, slack_ok, self.buff_inst, self.draft_inst,
+                    opt.event_tol_s, opt.refine_peaks, kinks_whole, locate_once, self.gmap, slack_ok, self.buff_inst,
+                    self.draft_inst,
                     self.sys.n, self.P, self.D, A, B, C, E, PD, *peaks, ev_t, ev_j, ev_code, ev_v, sample is not None, rec,
                     ft_ok, opt.lock_speed_tol_mps, self._reset_ok, self.cascade_passes, brakes_ok, bool(self._lockable))
         why, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, inside, n_pass = r

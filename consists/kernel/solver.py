@@ -868,7 +868,7 @@ def apply_brakes(brakes, held_after, dir_after, code, te, y, P, D, ev_t, ev_j, e
 
 @njit(cache=True, error_model="numpy")
 def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_steps, sc, rtol, event_tol, refine,
-            kinks_whole,
+            kinks_whole, locate_once,
             gmap, slack_ok, buff_inst, draft_inst, n, P, D, A, B, C, E, PD, peak_c, t_c, peak_t, t_t, stroke,
             ev_t, ev_j, ev_code, ev_v, record, rec, ft_ok, lock_tol, reset_ok, cascade_passes, brakes_ok, hold_yields):
     """Steps of ``Integrator.run`` without returning to Python, while every event is a kink of a real
@@ -1032,24 +1032,26 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
                     bst, b_idx, b_held, b_dir, b_code = brake_selection(jumps, fired, t + th * h, ye, oute, P, D)
                     if st == NOT_HERE or bst == NOT_HERE or n_ev + nc + sel_idx.size > cap:  # (a brake: one of nc)
                         return HANDOVER, t, y, dy, out, h, n_ev, steps, rejected, n_eval, y1, K, err, out1, straddled, p
-                    crossed = False  # a kink before it (its guard positive there)
+                    # no kink crossed before it (its guard positive there): it is the step's earliest event, as a
+                    # location over all of them finds it (the Python loop makes the same test, Integrator.run)
+                    located = locate_once
                     for q in range(nc):
-                        crossed = crossed or (oute[7][cand[q]] > 0 and _is_kink(cand[q], gmap, ik, pf, z))
-                    if not crossed:  # none: it is the step's earliest event, as a location over all of them finds
-                        located = True  # it (the Python loop makes the same test, Integrator.run)
+                        if oute[7][cand[q]] > 0 and _is_kink(cand[q], gmap, ik, pf, z):
+                            located = False
+                            break
+                    if not located:
+                        mixed, on, ne, n_ev1 = kinks_before(t, y, K, h, g, out, cand, th, ye, oute, BEFORE_EVENT,
+                                                            event_tol, refine, gmap, n, P, D, PD, tmp, peak_c, t_c,
+                                                            peak_t, t_t, stroke, ev_t, ev_j, ev_code, ev_v, n_ev,
+                                                            record, rec)
+                        n_eval += ne
+                    if located or mixed:  # the step ends at the event of the first location
                         cand = jumps
                         nc = nj
-                if 0 < nj < nc:  # (after the kinks' test above: some kink crossed before it)
-                    mixed, on, ne, n_ev1 = kinks_before(t, y, K, h, g, out, cand, th, ye, oute, BEFORE_EVENT, event_tol,
-                                                        refine, gmap, n, P, D, PD, tmp, peak_c, t_c, peak_t, t_t, stroke,
-                                                        ev_t, ev_j, ev_code, ev_v, n_ev, record, rec)
-                    n_eval += ne
                     if mixed:
                         straddled += n_ev1 - n_ev
                         n_ev = n_ev1
                         oute = on
-                        cand = jumps
-                        nc = nj
                         if st == SELECTED:  # in the new modes (NOT_HERE, rare: an active set that cycles, the
                             # caller settles at the event)
                             st, sel_idx, sel_side, sel_lo, sel_hi = unlock_selection(cand, fired, gmap, ik, oute, P, D)

@@ -83,3 +83,28 @@ def test_kinks_inside_steps_keep_the_events_and_peaks_and_save_steps(compiled_lo
     # every event is logged in time order, kinks inside a step included
     t = np.array([e.t for e in kept.events])
     assert np.all(np.diff(t) >= -1e-12)
+
+
+@pytest.mark.parametrize("compiled_loop", [True, False])
+def test_an_event_located_among_the_other_events_is_not_located_again(compiled_loop):
+    """Where no kink crossed before a step's earliest other event, the location among those events is the
+    step's (``Integrator.locate_once``): against the old way, which located the step again over every
+    candidate, the same events at the same instants (to the event tolerance) and the same peaks, for
+    fewer evaluations."""
+    doc = aar_freight()
+    runs = {}
+    for once in (True, False):
+        Integrator.locate_once = once
+        try:
+            runs[once] = _run(doc, True, compiled_loop)
+        finally:
+            Integrator.locate_once = True
+    a, b = runs[True], runs[False]
+    assert a.counters["evaluations"] < b.counters["evaluations"], (a.counters, b.counters)
+    assert [(e.element, e.kind) for e in a.events] == [(e.element, e.kind) for e in b.events]
+    tol = solver_options(validate(copy.deepcopy(doc))).event_tol_s
+    assert np.max(np.abs(np.array([e.t for e in a.events]) - np.array([e.t for e in b.events]))) < 100 * tol
+    pa, pb = _peaks(a), _peaks(b)
+    assert np.max(np.abs(pa - pb)) < 1e-6 * pb.max()
+    for r in (a, b):
+        assert abs(r.energy["balance_error_J"]) < 1e-6 * r.energy["initial_kinetic_J"], r.energy
