@@ -117,6 +117,7 @@ class Integrator:
     # False: a step's earliest event is located again over every candidate even where the location among
     # its other events already found it (no kink crossed before it): the old way, for comparisons
     locate_once = True
+
     def __init__(self, system: TrainSystem, options: SolverOptions | None = None,
                  recorder: Recorder | None = None, progress=None):
         self.sys = system
