@@ -17,8 +17,9 @@ from drawbar.consists.recorder import Event
 
 from .elements import FRICTION_REAL, FRICTION_THEORETICAL, SPRING, TREE
 from .lower import air_dynamic, guard_map, schedule_segments, side_instances
-from .rhs import evaluate_into, outputs, scratch
-from .solver import A, B, C, E, PD, advance, bracket, dense, flip_peaks, forces_at, step_into, track_peaks
+from .params import make_params, plain
+from .rhs import evaluate_from_python, outputs, scratch
+from .solver import A, B, C, E, PD, advance, bracket, dense, flip_peaks, forces_at, step_from_python, track_peaks
 from .solver import CASCADE, HANDOVER, LOCK_SPEED, NO_TRANSITION, STOP, YIELD  # noqa: F401  (why advance returned)
 from .solver import NO_SIDE, SCHEDULE_PASSED, SLACK_CLOSED_BUFF, SLACK_CLOSED_DRAFT, SLACK_OPENED
 from .solver import BRAKE_HOLD, BRAKE_REVERSAL, BRAKE_SLIP
@@ -71,7 +72,8 @@ class CompiledSystem:
     EVENT_CAPACITY = 4096  # events of one advance call (it returns, YIELD, before the buffer could overflow)
 
     def __init__(self, system: TrainSystem, P: tuple):
-        self.sys, self.P = system, P
+        self.sys, self.P = system, make_params(P)  # (P: the tuple of lower.lower; self.P: consists.kernel.params)
+        self.constants = plain(P)  # the same, for Python to read (self.constants.ik)
         conns = system.conns
         self.ranges, start = {}, 0
         for key in conns._keys:
@@ -116,7 +118,7 @@ class CompiledSystem:
         self._slack_gears = {False: self._gears_of(self._reset_ok),
                              True: self._gears_of(self._reset_ok | (kind == FRICTION_THEORETICAL))}
         # scratch of the evaluations and steps called from Python (their results are always new arrays)
-        self._tmp, self._stage = scratch(P), outputs(P)
+        self._tmp, self._stage = scratch(self.P), outputs(self.P)
         self._yi = np.empty(P[2])  # (P[2]: the state size)
         cap = self.EVENT_CAPACITY
         self._ev = (np.zeros(cap), np.zeros(cap, dtype=np.int64), np.zeros(cap, dtype=np.int64), np.zeros((cap, 3)))
@@ -175,7 +177,7 @@ class CompiledSystem:
     # --- what the integrator calls (each a call into compiled code) -------------------------------
     def _evaluate(self, t, y):
         out = outputs(self.P)
-        evaluate_into(t, y, self.P, self.D, out, self._tmp)
+        evaluate_from_python(t, y, self.P, self.D, out, self._tmp)
         return out
 
     @_interruptible
@@ -188,8 +190,8 @@ class CompiledSystem:
     def step(self, t, y, dy, h, sc, rtol):
         self.sync()
         K, y1, out = np.empty((7, y.size)), np.empty(y.size), outputs(self.P)
-        err = step_into(t, y, dy, h, sc, rtol, self.sys.n, self.P, self.D, A, B, C, E, K, self._yi, y1, self._stage,
-                        out, self._tmp)
+        err = step_from_python(t, y, dy, h, sc, rtol, self.sys.n, self.P, self.D, A, B, C, E, K, self._yi, y1,
+                               self._stage, out, self._tmp)
         return y1, K, err, self._aux(t + h, y1, out)
 
     @_interruptible

@@ -26,6 +26,7 @@ from drawbar.consists.forces.traction import tractive_effort
 
 from drawbar.buffers.tree import tree_bounds, tree_force, tree_force_guards, tree_guards, tree_rest, tree_rigid
 
+from .params import fields
 from .elements import (FRICTION_REAL, FRICTION_THEORETICAL, FT_LOCKED, NEVER, SPRING, TREE, friction_real,
                        friction_theoretical, friction_theoretical_bounds, spring)
 
@@ -80,13 +81,8 @@ def _slack_guards(s, d, u, rest_b, rest_d, rest_act, has_buff, has_draft, off_c,
 @njit(cache=True, inline="always")
 def _sizes(P):
     """``(n, m, ny, q0, n_inst, n_guards, n_brakes, n_air_volumes)`` of a lowered train."""
-    (n, m, ny, n_conn_guards, ik, pf, tx, ty, front, rear, x0d, scale, off_c, has_buff, minv,
-     ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
-     gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
-     tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
-     a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = P
-    return (n, m, ny, q0, ik.shape[0], n_conn_guards + br_body.size + a_tc.size + a_dc.size, br_body.size,
-            a_vol.size)
+    return (P.n, P.m, P.ny, P.q0, P.ik.shape[0], P.n_conn_guards + P.br_body.size + P.a_tc.size + P.a_dc.size,
+            P.br_body.size, P.a_vol.size)
 
 
 @njit(cache=True)
@@ -137,7 +133,7 @@ def evaluate_into(t, y, P, D, out, tmp):
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
      gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
      tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
-     a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = P
+     a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = fields(P)
     z, side, off_t, has_draft, held, bdir, rk, ri, cb, fz_j, fz_f, tr_seg, db_seg, a_vseg, a_vmode, a_vent, a_dist = D
     dy, S, d, dd, a, Fext, reaction, g, iu, iw, fi, sg, act, rigid, lo, hi = out
     scratch, u_act, rest_act, rest_b, rest_d, Pext, dqa, dpdt, cap0, lam_all = tmp
@@ -313,6 +309,13 @@ def evaluate_into(t, y, P, D, out, tmp):
         dy[q0 + q] = dqa[q]
 
 
+@njit(cache=True)
+def evaluate_from_python(t, y, P, D, out, tmp):
+    """:func:`evaluate_into` for a caller in Python: a function compiled without the runtime is never called
+    from Python with the train's constants (:mod:`consists.kernel.params`)."""
+    evaluate_into(t, y, P, D, out, tmp)
+
+
 @njit(cache=True, _nrt=False)
 def guard_values(y, cand, P, D, out, scratch, gbuf):
     """The guards ``cand`` only, from the state alone, into ``out``: True, or False when one of them needs
@@ -323,7 +326,7 @@ def guard_values(y, cand, P, D, out, scratch, gbuf):
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
      gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
      tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
-     a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = P
+     a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = fields(P)
     z, side, off_t, has_draft, held, bdir, rk, ri, cb, fz_j, fz_f, tr_seg, db_seg, a_vseg, a_vmode, a_vent, a_dist = D
     for q in range(cand.size):
         flat = cand[q]
@@ -372,7 +375,7 @@ def connection_force(j, x_f, x_r, v_f, v_r, P, D, scratch, gbuf):
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
      gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
      tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
-     a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = P
+     a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = fields(P)
     z, side, off_t = D[0], D[1], D[2]
     d = (x_r - x_f) - x0d[j]
     s = side[j]

@@ -20,6 +20,7 @@ from drawbar.consists.constraints import (MAX_ITER, PROX, band_cholesky, chain_r
 from drawbar.consists.forces.common import V_EPS_MPS
 from drawbar.consists.forces.pneumatic import STOP_BAND_MPS, brake_capacity, brake_level, shoe_friction
 
+from .params import fields
 from .rhs import connection_force, evaluate_into, guard_values, outputs, outputs_or_none, scratch, scratch_or_none
 
 A = np.zeros((6, 6))
@@ -68,7 +69,7 @@ def dense_rows(y0, K, h, theta, PD, rows, c, out):
 def _guard_rows(cand, P):
     """The rows of the state that :func:`~consists.kernel.rhs.guard_values` reads for the guards ``cand``:
     the positions and speeds of a connection's two bodies, a braked body's speed."""
-    n, n_conn_g, ik, front, rear, br_body, gmap = P[0], P[3], P[4], P[8], P[9], P[17], P[33]  # (P: rhs.py)
+    n, n_conn_g, ik, front, rear, br_body, gmap = P.n, P.n_conn_guards, P.ik, P.front, P.rear, P.br_body, P.gmap  # (P: params.py)
     rows = np.empty(4 * cand.size, dtype=np.int64)
     nr = 0
     for q in range(cand.size):
@@ -132,6 +133,12 @@ def step_into(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E, K, yi, y1, stage, out1
         if r > err or r != r:
             err = r
     return err
+
+
+@njit(cache=True, error_model="numpy")
+def step_from_python(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E, K, yi, y1, stage, out1, tmp):
+    """:func:`step_into` for a caller in Python (as :func:`~consists.kernel.rhs.evaluate_from_python`)."""
+    return step_into(t, y, dy, h, sc, rtol, n, P, D, A, B, C, E, K, yi, y1, stage, out1, tmp)
 
 
 @njit(cache=True, inline="always")
@@ -277,7 +284,7 @@ def forces_at(y0, K, h, thetas, J, n, P, D, PD):
     nj = J.size
     S = np.empty(nj)
     d = np.empty(nj)
-    front, rear = P[8], P[9]
+    front, rear = P.front, P.rear
     scratch = np.empty(4)
     gbuf = np.empty(64)
     c = np.empty(7)
@@ -381,8 +388,8 @@ def flip_peaks(y0, K, h, S0, dd0, rigid0, S1, dd1, rigid1, theta_end, n, P, D, P
     changes sign inside the step (``Integrator._peak_samples``), each evaluated alone at its flip
     (bisection on the dense output of its speeds, rounded to 1e-6 of the step): their peaks and gear
     travels updated in place. Returns the fractions of the step where a peak rose."""
-    front, rear = P[8], P[9]
-    off_c = P[12]
+    front, rear = P.front, P.rear
+    off_c = P.off_c
     side, off_t = D[1], D[2]
     m = S0.size
     nj = np.int64(0)  # (typed: a literal 0 would compile flip_thetas once more)
@@ -475,8 +482,8 @@ def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_
     the earliest event. Returns ``(kept, evaluation at th_end in the new modes, evaluations made, events
     logged so far)``; a kept set's flip peaks up to ``th_end`` are tracked (and, when ``record``, sampled
     into ``rec``) in the old modes, which held there."""
-    ik, pf, tx, ty = P[4], P[5], P[6], P[7]
-    z, side, off_c, off_t = D[0], D[1], P[12], D[2]
+    ik, pf, tx, ty = P.ik, P.pf, P.tx, P.ty
+    z, side, off_c, off_t = D[0], D[1], P.off_c, D[2]
     nc = cand.size
     m = out_end[1].size
     n_conn_g = gmap.shape[0]
@@ -510,7 +517,7 @@ def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_
     vals = np.empty((nk, 3))
     one = np.empty(1, dtype=np.int64)
     g1 = out_end[7]
-    front, rear = P[8], P[9]
+    front, rear = P.front, P.rear
     scratch = np.empty(4)
     gbuf = np.empty(64)
     n_eval = 0
@@ -590,14 +597,14 @@ def _relinked(y, n, P, D):
     """After the rigid links changed: the mode arrays ``D`` with the new links (:func:`relink`; the held
     vehicles' ground links from ``D``'s held flags, as ``TrainSystem._stuck``), the relative speeds across
     them removed from ``y`` in place (``project_speeds``). Returns ``(D, ok)``."""
-    n_, minv, br_body, held = P[0], P[14], P[17], D[4]
+    n_, minv, br_body, held = P.n, P.minv, P.br_body, D[4]
     stuck = np.zeros(n_, dtype=np.bool_)
     for b in range(br_body.size):
         if held[b] and minv[br_body[b]] > 0.0:
             stuck[br_body[b]] = True
-    rk, ri, cb, rows, bod, sgn, ok = relink(D[0], D[1], P[4], P[8], P[9], minv, np.flatnonzero(stuck))
+    rk, ri, cb, rows, bod, sgn, ok = relink(D[0], D[1], P.ik, P.front, P.rear, minv, np.flatnonzero(stuck))
     if ok:
-        project_speeds(y[n:2 * n], rows, bod, sgn, cb, P[14])
+        project_speeds(y[n:2 * n], rows, bod, sgn, cb, P.minv)
     return (D[0], D[1], D[2], D[3], D[4], D[5], rk, ri, cb, D[9], D[10], D[11], D[12], D[13], D[14], D[15],
             D[16]), ok
 
@@ -682,7 +689,7 @@ def unlock_selection(cand, fired, gmap, ik, ev, P, D):
     ``SELECTED``, or ``NOT_HERE`` where the Python loop's selection differs from this one (a braked body
     in a group is held or stands at zero speed: a ground link; or the active set cycles: its bounded least
     squares)."""
-    front, rear, minv, br_body = P[8], P[9], P[14], P[17]
+    front, rear, minv, br_body = P.front, P.rear, P.minv, P.br_body
     held = D[4]
     rigid = ev[13]
     seeds = np.zeros(minv.size, dtype=np.bool_)
@@ -759,7 +766,7 @@ def brake_selection(cand, fired, te, ye, ev, P, D):
      ext_pos, res, br_body, br_par, br_mu, mu_x, mu_y, ra, rd, rT,
      gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
      tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
-     a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = P
+     a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = fields(P)
     held, bdir = D[4], D[5]
     nb = br_body.size
     none_i = np.zeros(0, dtype=np.int64)
@@ -848,7 +855,7 @@ def apply_brakes(brakes, held_after, dir_after, code, te, y, P, D, ev_t, ev_j, e
     ``PneumaticBrakes.set_static``) and log its events (a vehicle whose stop turns into a slide back stops at
     the instant: its speed in ``y`` set to zero, as ``Integrator._settle_modes`` does). Returns ``(events
     logged so far, the held set changed)``: then the caller rebuilds the links (:func:`_relinked`)."""
-    n, br_body = P[0], P[17]
+    n, br_body = P.n, P.br_body
     held, bdir = D[4], D[5]
     changed = False
     for r in range(brakes.size):
@@ -912,9 +919,9 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
     a reset that the loop does not settle itself, or after a shear-off (the caller settles at ``t``, then
     samples), ``NO_TRANSITION`` (a guard fired that its mode
     has no transition for: a model error)."""
-    ik, pf, tx, ty = P[4], P[5], P[6], P[7]
+    ik, pf, tx, ty = P.ik, P.pf, P.tx, P.ty
     z, side = D[0], D[1]
-    track_side, off_c, off_t = D[1], P[12], D[2]
+    track_side, off_c, off_t = D[1], P.off_c, D[2]
     cap = ev_t.size
     rows_left = rec[0].size - side.size - 3  # (a step writes at most a row per connection and two more)
     n_ev = np.int64(0)  # (typed: a literal 0 would compile kinks_before once more)
@@ -940,7 +947,7 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
     tree_tmp = np.empty(4)  # (tree_reset's scratch)
     p = np.int64(0)  # passes taken
     n_conn_g = gmap.shape[0]
-    nb = P[17].size
+    nb = P.br_body.size
     yield_now = False
     while True:
         if t >= t_stop - 1e-12:

@@ -278,7 +278,8 @@ def test_an_unlock_with_a_standing_braked_car_in_its_group_is_handed_over():
     k = system.kernel
     _, aux = k.evaluate(3.0, result.y)
     out, P, D = aux.kernel_out, k.P, k.D
-    ik, side, buff_inst, draft_inst, br_body = P[4], D[1], P[34], P[35], P[17]
+    c = k.constants
+    ik, side, buff_inst, draft_inst, br_body = c.ik, D[1], c.buff_inst, c.draft_inst, c.br_body
     locked = np.flatnonzero(out[13])
     assert locked.size >= 1 and not D[4].any()  # a locked gear, no car held
     j = int(locked[0])

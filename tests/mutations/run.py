@@ -147,7 +147,7 @@ MUTATIONS = (
     ), ("tests/engine/test_compiled_loop_samples.py",)),
     # a theoretical gear's lock applied by the compiled loop (consists/kernel/solver.py: relink, project_speeds)
     Mutation("compiled_lock_speeds_not_projected", "after a lock in the compiled loop the relative speeds are kept", (
-        Edit("consists/kernel/solver.py", "                project_speeds(y[n:2 * n], rows, bod, sgn, cb, P[14])\n",
+        Edit("consists/kernel/solver.py", "        project_speeds(y[n:2 * n], rows, bod, sgn, cb, P.minv)\n",
              ""),
     ), ("tests/engine/test_compiled_loop.py",)),
     # (keeping the old rigid links after a lock survives: the evaluation then gives the new locked gear no force,
