@@ -17,7 +17,7 @@ from drawbar.consists.recorder import Event
 
 from .elements import FRICTION_REAL, FRICTION_THEORETICAL, SPRING, TREE
 from .lower import air_dynamic, guard_map, schedule_segments, side_instances
-from .params import make_params, plain
+from .params import make_params, make_state, plain, plain_state
 from .rhs import evaluate_from_python, outputs, scratch
 from .solver import A, B, C, E, PD, advance, bracket, dense, flip_peaks, forces_at, step_from_python, track_peaks
 from .solver import CASCADE, HANDOVER, LOCK_SPEED, NO_TRANSITION, STOP, YIELD  # noqa: F401  (why advance returned)
@@ -163,8 +163,10 @@ class CompiledSystem:
         fz_f = np.array([s.frozen[j] for j in fz], dtype=float)
         segs = [schedule_segments(fe.schedules) if fe is not None else np.zeros((0, 3))
                 for fe in (self.traction, self.dynamic_brake)]
-        self.D = (self.z, self._side, self._off_t, self._has_draft, self._held, self._bdir, rk, ri, cb, fz_j, fz_f, *segs,
-                  *air_dynamic(self.brakes))
+        state = (self.z, self._side, self._off_t, self._has_draft, self._held, self._bdir, rk, ri, cb, fz_j, fz_f, *segs,
+                 *air_dynamic(self.brakes))
+        self.state = plain_state(state)  # for Python to read (self.state.side)
+        self.D = make_state(state)  # (consists.kernel.params)
         self._synced = key
 
     def _aux(self, t, y, out) -> Aux:

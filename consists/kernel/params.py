@@ -1,4 +1,5 @@
-"""A lowered train's constant arrays as one compiled object, passed to compiled code as a single pointer.
+"""A lowered train's constant arrays, and the arrays its resets change, each as one compiled object passed
+to compiled code as a single pointer.
 
 :func:`consists.kernel.lower.lower` makes the train's constants as a tuple of 57 arrays and sizes (the
 order of :data:`FIELDS`). numba passes a tuple by value: every call flattens all its members into
@@ -8,7 +9,8 @@ object instead; the event loop, which passes the constants to some 30 calls, was
 the kernel's compile time.
 
 So compiled code gets the constants as a numba ``StructRef`` (a reference to one allocated record of
-these fields), read by attribute: ``P.ik``. Its fields are read without the reference count wherever
+these fields), read by attribute: ``P.ik``; the same for the arrays the resets change (``D.z``, ``D.side``:
+:data:`STATE_FIELDS`, remade by :func:`make_state` where the rigid links change). Its fields are read without the reference count wherever
 the function is compiled without numba's runtime (``_nrt=False``: the evaluation's hot functions, see
 :func:`consists.kernel.rhs.evaluate_into`), and with it elsewhere, as any borrowed value. Two rules
 follow:
@@ -43,32 +45,34 @@ FIELDS = (
 """The constants' names, in the order of the tuple that :func:`consists.kernel.lower.lower` makes (its
 comments say what each is)."""
 
+STATE_FIELDS = ("z", "side", "off_t", "has_draft", "held", "bdir", "rk", "ri", "cb", "fz_j", "fz_f", "tr_seg",
+                "db_seg", "a_vseg", "a_vmode", "a_vent", "a_dist")
+"""The names of the arrays the resets change (``CompiledSystem.sync`` says what each is), the same way."""
 
-class TrainParamsType(types.StructRef):
-    """The numba type of a train's constants (one field per name of :data:`FIELDS`)."""
 
+class _Record(types.StructRef):
     def preprocess_fields(self, fields):
         return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class TrainParamsType(_Record):
+    """The numba type of a train's constants (one field per name of :data:`FIELDS`)."""
+
+
+class TrainStateType(_Record):
+    """The numba type of the arrays the resets change (one field per name of :data:`STATE_FIELDS`)."""
 
 
 class TrainParams(StructRefProxy):
     """A train's constants as Python holds them (made by :func:`make_params`; opaque to Python)."""
 
 
-default_manager.register(TrainParamsType, models.StructRefModel)
-define_boxing(TrainParamsType, TrainParams)
-
-
-@infer_getattr
-class _Fields(AttributeTemplate):
-    key = TrainParamsType
-
-    def generic_resolve(self, typ, attr):
-        return typ.field_dict.get(attr)
+class TrainState(StructRefProxy):
+    """The arrays the resets change, as Python holds them (made by :func:`make_state`; opaque to Python)."""
 
 
 def _payload(context, builder, typ, value):
-    """The record of fields behind a ``TrainParamsType`` value, found from its meminfo without numba's
+    """The record of fields behind a value of one of these types, found from its meminfo without numba's
     runtime (``NRT_MemInfo``: reference count, destructor, its argument, data pointer, size), so that a
     function compiled with ``_nrt=False`` reads it too."""
     meminfo = cgutils.create_struct_proxy(typ)(context, builder, value=value).meminfo
@@ -79,11 +83,43 @@ def _payload(context, builder, typ, value):
     return cgutils.create_struct_proxy(record)(context, builder, ref=ptr)
 
 
-@lower_getattr_generic(TrainParamsType)
-def _field(context, builder, typ, value, attr):
-    """``P.<field>``: a borrowed value (counted up only where the runtime is on, as numba's own)."""
-    return impl_ret_borrowed(context, builder, typ.field_dict[attr], getattr(_payload(context, builder, typ, value),
-                                                                              attr))
+def _register(typ, proxy):
+    """The data model, boxing and field reads of one record type."""
+    default_manager.register(typ, models.StructRefModel)
+    define_boxing(typ, proxy)
+
+    @infer_getattr
+    class _Fields(AttributeTemplate):
+        key = typ
+
+        def generic_resolve(self, ty, attr):
+            return ty.field_dict.get(attr)
+
+    @lower_getattr_generic(typ)
+    def _field(context, builder, ty, value, attr):
+        """``P.<field>``: a borrowed value (counted up only where the runtime is on, as numba's own)."""
+        return impl_ret_borrowed(context, builder, ty.field_dict[attr],
+                                 getattr(_payload(context, builder, ty, value), attr))
+
+
+_register(TrainParamsType, TrainParams)
+_register(TrainStateType, TrainState)
+
+
+def _new_record(context, builder, inst_type, names, types_, values):
+    """Allocate a record of ``inst_type`` and store the members of the tuple ``values`` into it."""
+    record = context.data_model_manager[inst_type.get_data_type()].get_value_type()
+    size = context.get_constant(types.uintp, context.get_abi_sizeof(record))
+    meminfo = context.nrt.meminfo_alloc_dtor(builder, size, imp_dtor(context, builder.module, inst_type))
+    inst = context.make_helper(builder, inst_type)
+    inst.meminfo = meminfo
+    value = inst._getvalue()
+    payload = _payload(context, builder, inst_type, value)
+    for i, (name, ty) in enumerate(zip(names, types_)):
+        member = builder.extract_value(values, i)
+        context.nrt.incref(builder, ty, member)  # (the record holds its own reference; the destructor drops it)
+        setattr(payload, name, member)
+    return value
 
 
 @intrinsic
@@ -92,18 +128,18 @@ def _build(typingctx, values):
     inst_type = TrainParamsType(list(zip(FIELDS, values.types)))
 
     def codegen(context, builder, sig, args):
-        record = context.data_model_manager[inst_type.get_data_type()].get_value_type()
-        size = context.get_constant(types.uintp, context.get_abi_sizeof(record))
-        meminfo = context.nrt.meminfo_alloc_dtor(builder, size, imp_dtor(context, builder.module, inst_type))
-        inst = context.make_helper(builder, inst_type)
-        inst.meminfo = meminfo
-        value = inst._getvalue()
-        payload = _payload(context, builder, inst_type, value)
-        for i, (name, ty) in enumerate(zip(FIELDS, values.types)):
-            member = builder.extract_value(args[0], i)
-            context.nrt.incref(builder, ty, member)  # (the record holds its own reference; the destructor drops it)
-            setattr(payload, name, member)
-        return value
+        return _new_record(context, builder, inst_type, FIELDS, values.types, args[0])
+
+    return inst_type(values), codegen
+
+
+@intrinsic
+def _build_state(typingctx, values):
+    """A new ``TrainStateType`` holding ``values`` (a tuple in the order of :data:`STATE_FIELDS`)."""
+    inst_type = TrainStateType(list(zip(STATE_FIELDS, values.types)))
+
+    def codegen(context, builder, sig, args):
+        return _new_record(context, builder, inst_type, STATE_FIELDS, values.types, args[0])
 
     return inst_type(values), codegen
 
@@ -114,6 +150,7 @@ def _make(values):
 
 
 _Plain = namedtuple("TrainParamsPlain", FIELDS)
+_PlainState = namedtuple("TrainStatePlain", STATE_FIELDS)
 
 
 def plain(values: tuple):
@@ -142,3 +179,29 @@ def fields(P):
             P.draft_inst, P.tr_body, P.tr_par, P.tr_tab, P.db_body, P.db_tab, P.cx, P.cy,
             P.a_vol, P.a_jc, P.a_jp, P.a_vc, P.a_vp, P.a_tc, P.a_tp, P.a_dc, P.a_dp, P.a_lc, P.a_la, P.a_rt, P.br_air,
             P.q0)
+
+
+def plain_state(values: tuple):
+    """The arrays the resets change, ``values`` in the order of :data:`STATE_FIELDS`, as a named tuple."""
+    if len(values) != len(STATE_FIELDS):
+        raise ValueError(f"a train's state has {len(STATE_FIELDS)} arrays, got {len(values)}")
+    return _PlainState(*values)
+
+
+if config.DISABLE_JIT:
+    def make_state(values):
+        """The named tuple of :func:`plain_state` (numba's JIT disabled)."""
+        return _PlainState(*values)
+else:
+    @njit(cache=True)
+    def make_state(values):
+        """The compiled object of the arrays the resets change (``values``: in the order of
+        :data:`STATE_FIELDS`); also made in compiled code, where the rigid links change."""
+        return _build_state(values)
+
+
+@njit(cache=True, inline="always")
+def state_fields(D):
+    """All the arrays of the state ``D``, in the order of :data:`STATE_FIELDS`."""
+    return (D.z, D.side, D.off_t, D.has_draft, D.held, D.bdir, D.rk, D.ri, D.cb, D.fz_j, D.fz_f, D.tr_seg,
+            D.db_seg, D.a_vseg, D.a_vmode, D.a_vent, D.a_dist)

@@ -26,7 +26,7 @@ from drawbar.consists.forces.traction import tractive_effort
 
 from drawbar.buffers.tree import tree_bounds, tree_force, tree_force_guards, tree_guards, tree_rest, tree_rigid
 
-from .params import fields
+from .params import fields, state_fields
 from .elements import (FRICTION_REAL, FRICTION_THEORETICAL, FT_LOCKED, NEVER, SPRING, TREE, friction_real,
                        friction_theoretical, friction_theoretical_bounds, spring)
 
@@ -134,7 +134,8 @@ def evaluate_into(t, y, P, D, out, tmp):
      gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
      tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
      a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = fields(P)
-    z, side, off_t, has_draft, held, bdir, rk, ri, cb, fz_j, fz_f, tr_seg, db_seg, a_vseg, a_vmode, a_vent, a_dist = D
+    z, side, off_t, has_draft, held, bdir, rk, ri, cb, fz_j, fz_f, tr_seg, db_seg, a_vseg, a_vmode, a_vent, a_dist = \
+        state_fields(D)
     dy, S, d, dd, a, Fext, reaction, g, iu, iw, fi, sg, act, rigid, lo, hi = out
     scratch, u_act, rest_act, rest_b, rest_d, Pext, dqa, dpdt, cap0, lam_all = tmp
     ni = ik.shape[0]
@@ -327,7 +328,8 @@ def guard_values(y, cand, P, D, out, scratch, gbuf):
      gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
      tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
      a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = fields(P)
-    z, side, off_t, has_draft, held, bdir, rk, ri, cb, fz_j, fz_f, tr_seg, db_seg, a_vseg, a_vmode, a_vent, a_dist = D
+    z, side, off_t, has_draft, held, bdir, rk, ri, cb, fz_j, fz_f, tr_seg, db_seg, a_vseg, a_vmode, a_vent, a_dist = \
+        state_fields(D)
     for q in range(cand.size):
         flat = cand[q]
         if flat >= n_conn_guards:  # a brake: sliding -v dir is local, held needs the reaction
@@ -376,7 +378,7 @@ def connection_force(j, x_f, x_r, v_f, v_r, P, D, scratch, gbuf):
      gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
      tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
      a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = fields(P)
-    z, side, off_t = D[0], D[1], D[2]
+    z, side, off_t = D.z, D.side, D.off_t
     d = (x_r - x_f) - x0d[j]
     s = side[j]
     if s == OPEN:

@@ -20,7 +20,7 @@ from drawbar.consists.constraints import (MAX_ITER, PROX, band_cholesky, chain_r
 from drawbar.consists.forces.common import V_EPS_MPS
 from drawbar.consists.forces.pneumatic import STOP_BAND_MPS, brake_capacity, brake_level, shoe_friction
 
-from .params import fields
+from .params import fields, make_state
 from .rhs import connection_force, evaluate_into, guard_values, outputs, outputs_or_none, scratch, scratch_or_none
 
 A = np.zeros((6, 6))
@@ -390,7 +390,7 @@ def flip_peaks(y0, K, h, S0, dd0, rigid0, S1, dd1, rigid1, theta_end, n, P, D, P
     travels updated in place. Returns the fractions of the step where a peak rose."""
     front, rear = P.front, P.rear
     off_c = P.off_c
-    side, off_t = D[1], D[2]
+    side, off_t = D.side, D.off_t
     m = S0.size
     nj = np.int64(0)  # (typed: a literal 0 would compile flip_thetas once more)
     J = np.empty(m, dtype=np.int64)
@@ -483,7 +483,7 @@ def kinks_before(t, y, K, h, g, out, cand, th_end, y_end, out_end, whole, event_
     logged so far)``; a kept set's flip peaks up to ``th_end`` are tracked (and, when ``record``, sampled
     into ``rec``) in the old modes, which held there."""
     ik, pf, tx, ty = P.ik, P.pf, P.tx, P.ty
-    z, side, off_c, off_t = D[0], D[1], P.off_c, D[2]
+    z, side, off_c, off_t = D.z, D.side, P.off_c, D.off_t
     nc = cand.size
     m = out_end[1].size
     n_conn_g = gmap.shape[0]
@@ -597,16 +597,16 @@ def _relinked(y, n, P, D):
     """After the rigid links changed: the mode arrays ``D`` with the new links (:func:`relink`; the held
     vehicles' ground links from ``D``'s held flags, as ``TrainSystem._stuck``), the relative speeds across
     them removed from ``y`` in place (``project_speeds``). Returns ``(D, ok)``."""
-    n_, minv, br_body, held = P.n, P.minv, P.br_body, D[4]
+    n_, minv, br_body, held = P.n, P.minv, P.br_body, D.held
     stuck = np.zeros(n_, dtype=np.bool_)
     for b in range(br_body.size):
         if held[b] and minv[br_body[b]] > 0.0:
             stuck[br_body[b]] = True
-    rk, ri, cb, rows, bod, sgn, ok = relink(D[0], D[1], P.ik, P.front, P.rear, minv, np.flatnonzero(stuck))
+    rk, ri, cb, rows, bod, sgn, ok = relink(D.z, D.side, P.ik, P.front, P.rear, minv, np.flatnonzero(stuck))
     if ok:
         project_speeds(y[n:2 * n], rows, bod, sgn, cb, P.minv)
-    return (D[0], D[1], D[2], D[3], D[4], D[5], rk, ri, cb, D[9], D[10], D[11], D[12], D[13], D[14], D[15],
-            D[16]), ok
+    return make_state((D.z, D.side, D.off_t, D.has_draft, D.held, D.bdir, rk, ri, cb, D.fz_j, D.fz_f, D.tr_seg,
+                       D.db_seg, D.a_vseg, D.a_vmode, D.a_vent, D.a_dist)), ok
 
 
 MAX_CASCADE = 16  # cascade passes at one instant the compiled loop takes before it hands the rest over
@@ -690,7 +690,7 @@ def unlock_selection(cand, fired, gmap, ik, ev, P, D):
     in a group is held or stands at zero speed: a ground link; or the active set cycles: its bounded least
     squares)."""
     front, rear, minv, br_body = P.front, P.rear, P.minv, P.br_body
-    held = D[4]
+    held = D.held
     rigid = ev[13]
     seeds = np.zeros(minv.size, dtype=np.bool_)
     for q in range(cand.size):
@@ -767,7 +767,7 @@ def brake_selection(cand, fired, te, ye, ev, P, D):
      gr, gr_off, gr_starts, gr_vals, cu, cu_off, cu_starts, cu_vals, gmap, buff_inst, draft_inst,
      tr_body, tr_par, tr_tab, db_body, db_tab, cx, cy,
      a_vol, a_jc, a_jp, a_vc, a_vp, a_tc, a_tp, a_dc, a_dp, a_lc, a_la, a_rt, br_air, q0) = fields(P)
-    held, bdir = D[4], D[5]
+    held, bdir = D.held, D.bdir
     nb = br_body.size
     none_i = np.zeros(0, dtype=np.int64)
     pick = np.zeros(nb, dtype=np.bool_)
@@ -856,7 +856,7 @@ def apply_brakes(brakes, held_after, dir_after, code, te, y, P, D, ev_t, ev_j, e
     the instant: its speed in ``y`` set to zero, as ``Integrator._settle_modes`` does). Returns ``(events
     logged so far, the held set changed)``: then the caller rebuilds the links (:func:`_relinked`)."""
     n, br_body = P.n, P.br_body
-    held, bdir = D[4], D[5]
+    held, bdir = D.held, D.bdir
     changed = False
     for r in range(brakes.size):
         b = brakes[r]
@@ -868,7 +868,7 @@ def apply_brakes(brakes, held_after, dir_after, code, te, y, P, D, ev_t, ev_j, e
         if code[r] != 0:
             ev_t[n_ev], ev_j[n_ev], ev_code[n_ev] = te, b, code[r]
             ev_v[n_ev, 0], ev_v[n_ev, 1], ev_v[n_ev, 2] = 0.0, 0.0, 0.0
-            _delta(rec, n_ev, -1, D[0], NO_SIDE)
+            _delta(rec, n_ev, -1, D.z, NO_SIDE)
             n_ev += 1
     return n_ev, changed
 
@@ -920,8 +920,8 @@ def advance(t, y, dy, out, h, t_stop, t_end, passes, pass_owner, max_step, max_s
     samples), ``NO_TRANSITION`` (a guard fired that its mode
     has no transition for: a model error)."""
     ik, pf, tx, ty = P.ik, P.pf, P.tx, P.ty
-    z, side = D[0], D[1]
-    track_side, off_c, off_t = D[1], P.off_c, D[2]
+    z, side = D.z, D.side
+    track_side, off_c, off_t = D.side, P.off_c, D.off_t
     cap = ev_t.size
     rows_left = rec[0].size - side.size - 3  # (a step writes at most a row per connection and two more)
     n_ev = np.int64(0)  # (typed: a literal 0 would compile kinks_before once more)

@@ -279,9 +279,9 @@ def test_an_unlock_with_a_standing_braked_car_in_its_group_is_handed_over():
     _, aux = k.evaluate(3.0, result.y)
     out, P, D = aux.kernel_out, k.P, k.D
     c = k.constants
-    ik, side, buff_inst, draft_inst, br_body = c.ik, D[1], c.buff_inst, c.draft_inst, c.br_body
+    ik, side, buff_inst, draft_inst, br_body = c.ik, k.state.side, c.buff_inst, c.draft_inst, c.br_body
     locked = np.flatnonzero(out[13])
-    assert locked.size >= 1 and not D[4].any()  # a locked gear, no car held
+    assert locked.size >= 1 and not k.state.held.any()  # a locked gear, no car held
     j = int(locked[0])
     inst = buff_inst[j] if side[j] > 0 else draft_inst[j]
     exit_guard = np.array([ik[inst, 3]], dtype=np.int64)
@@ -334,7 +334,7 @@ def test_the_compiled_brake_selection_holds_within_the_brake_force_and_declines_
     fired = np.ones(1, dtype=np.bool_)
     st, brakes, held, direction, code = brake_selection(cand, fired, t, y, out, P, D)
     assert st == SELECTED and list(brakes) == [b] and held[0] == 1 and direction[0] == 0 and code[0] == BRAKE_HOLD
-    assert not D[4][b]  # (nothing applied yet)
+    assert not k.state.held[b]  # (nothing applied yet)
 
     def pushed(force):  # the same instant with an extra force on the car
         F = out[5].copy()
