@@ -122,26 +122,23 @@ def _new_record(context, builder, inst_type, names, types_, values):
     return value
 
 
-@intrinsic
-def _build(typingctx, values):
-    """A new ``TrainParamsType`` holding ``values`` (a tuple in the order of :data:`FIELDS`)."""
-    inst_type = TrainParamsType(list(zip(FIELDS, values.types)))
+def _builder(record_type, names):
+    """An intrinsic making a new ``record_type`` from a tuple of its fields, in the order of ``names``."""
 
-    def codegen(context, builder, sig, args):
-        return _new_record(context, builder, inst_type, FIELDS, values.types, args[0])
+    @intrinsic
+    def build(typingctx, values):
+        inst_type = record_type(list(zip(names, values.types)))
 
-    return inst_type(values), codegen
+        def codegen(context, builder, sig, args):
+            return _new_record(context, builder, inst_type, names, values.types, args[0])
+
+        return inst_type(values), codegen
+
+    return build
 
 
-@intrinsic
-def _build_state(typingctx, values):
-    """A new ``TrainStateType`` holding ``values`` (a tuple in the order of :data:`STATE_FIELDS`)."""
-    inst_type = TrainStateType(list(zip(STATE_FIELDS, values.types)))
-
-    def codegen(context, builder, sig, args):
-        return _new_record(context, builder, inst_type, STATE_FIELDS, values.types, args[0])
-
-    return inst_type(values), codegen
+_build = _builder(TrainParamsType, FIELDS)
+_build_state = _builder(TrainStateType, STATE_FIELDS)
 
 
 @njit(cache=True)
