@@ -145,6 +145,12 @@ MUTATIONS = (
              "                    n_eval += flip_rows(raised, t, y, K, h, P, D, PD, tmp, rec, n_ev)\n            t, y, dy, out",
              "                    pass\n            t, y, dy, out"),
     ), ("tests/engine/test_compiled_loop_samples.py",)),
+    # the train's constants as one compiled object (consists/kernel/params.py): never passed from Python to a
+    # function compiled without numba's runtime
+    Mutation("params_counted_from_python", "Python calls the evaluation compiled without the runtime itself", (
+        Edit("consists/kernel/compiled.py", "from .rhs import evaluate_from_python, outputs, scratch",
+             "from .rhs import evaluate_into as evaluate_from_python, outputs, scratch"),
+    ), ("tests/engine/test_params.py",)),
     # a theoretical gear's lock applied by the compiled loop (consists/kernel/solver.py: relink, project_speeds)
     Mutation("compiled_lock_speeds_not_projected", "after a lock in the compiled loop the relative speeds are kept", (
         Edit("consists/kernel/solver.py", "        project_speeds(y[n:2 * n], rows, bod, sgn, cb, P.minv)\n",
