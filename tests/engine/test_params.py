@@ -30,9 +30,10 @@ def _compiled_system():
 
 
 def test_calls_from_python_leave_the_objects_counted_as_before():
-    """Every entry Python uses (evaluate, step, locate, the compiled loop through a whole run) gives back the
-    reference it took: a function compiled without the runtime, called from Python with these objects, would
-    count them up once per call and never free them."""
+    """The entries Python uses give back the references they took (evaluate and step: both objects; a whole
+    run through the compiled loop: the constants, the state being remade at each sync): a function compiled
+    without the runtime, called from Python with these objects, would count them up once per call and never
+    free them."""
     system = _compiled_system()
     k = system.kernel
     y = system.initial_y()
