@@ -72,8 +72,9 @@ class CompiledSystem:
     EVENT_CAPACITY = 4096  # events of one advance call (it returns, YIELD, before the buffer could overflow)
 
     def __init__(self, system: TrainSystem, P: tuple):
-        self.sys, self.P = system, make_params(P)  # (P: the tuple of lower.lower; self.P: consists.kernel.params)
-        self.constants = plain(P)  # the same, for Python to read (self.constants.ik)
+        self.sys = system
+        self.constants = plain(P)  # the tuple of lower.lower by name, for Python to read (self.constants.ik)
+        self.P = make_params(self.constants)  # the same for compiled code (consists.kernel.params)
         conns = system.conns
         self.ranges, start = {}, 0
         for key in conns._keys:
@@ -103,7 +104,7 @@ class CompiledSystem:
         self.sync()
         self.gmap = guard_map(conns)
         self.buff_inst, self.draft_inst = side_instances(conns)
-        ik = P[4]
+        ik = self.constants.ik
         # every part that can lock is a theoretical friction gear evaluated directly (no tree): the compiled
         # loop may lock it itself (solver.relink)
         lockable = {id(g) for g in self._lockable}
@@ -119,7 +120,7 @@ class CompiledSystem:
                              True: self._gears_of(self._reset_ok | (kind == FRICTION_THEORETICAL))}
         # scratch of the evaluations and steps called from Python (their results are always new arrays)
         self._tmp, self._stage = scratch(self.P), outputs(self.P)
-        self._yi = np.empty(P[2])  # (P[2]: the state size)
+        self._yi = np.empty(self.constants.ny)
         cap = self.EVENT_CAPACITY
         self._ev = (np.zeros(cap), np.zeros(cap, dtype=np.int64), np.zeros(cap, dtype=np.int64), np.zeros((cap, 3)))
         self._rec = {}  # the recorder's rows of one advance call, by whether a recorder listens (solver._row)
@@ -163,8 +164,8 @@ class CompiledSystem:
         fz_f = np.array([s.frozen[j] for j in fz], dtype=float)
         segs = [schedule_segments(fe.schedules) if fe is not None else np.zeros((0, 3))
                 for fe in (self.traction, self.dynamic_brake)]
-        state = (self.z, self._side, self._off_t, self._has_draft, self._held, self._bdir, rk, ri, cb, fz_j, fz_f, *segs,
-                 *air_dynamic(self.brakes))
+        state = (self.z, self._side, self._off_t, self._has_draft, self._held, self._bdir, rk, ri, cb, fz_j, fz_f,
+                 *segs, *air_dynamic(self.brakes))
         self.state = plain_state(state)  # for Python to read (self.state.side)
         self.D = make_state(state)  # (consists.kernel.params)
         self._synced = key

@@ -9,9 +9,9 @@ object instead; the event loop, which passes the constants to some 30 calls, was
 the kernel's compile time.
 
 So compiled code gets the constants as a numba ``StructRef`` (a reference to one allocated record of
-these fields), read by attribute: ``P.ik``; the same for the arrays the resets change (``D.z``, ``D.side``:
-:data:`STATE_FIELDS`, remade by :func:`make_state` where the rigid links change). Its fields are read without the reference count wherever
-the function is compiled without numba's runtime (``_nrt=False``: the evaluation's hot functions, see
+these fields), read by attribute: ``P.ik``; the same for the arrays the resets change (``D.z``,
+``D.side``: :data:`STATE_FIELDS`, remade by :func:`make_state` where the rigid links change). Their
+fields are read without the reference count wherever the function is compiled without numba's runtime (``_nrt=False``: the evaluation's hot functions, see
 :func:`consists.kernel.rhs.evaluate_into`), and with it elsewhere, as any borrowed value. Two rules
 follow:
 
@@ -158,13 +158,12 @@ def plain(values: tuple):
     return _Plain(*values)
 
 
-def make_params(values: tuple):
-    """The compiled object of a train's constants ``values`` (the tuple of :func:`consists.kernel.lower.lower`);
-    the named tuple of :func:`plain` when numba's JIT is disabled."""
-    fields_ = plain(values)
+def make_params(constants):
+    """The compiled object of a train's constants (the named tuple of :func:`plain`); that named tuple itself
+    when numba's JIT is disabled."""
     if config.DISABLE_JIT:
-        return fields_
-    return _make(tuple(fields_))
+        return constants
+    return _make(tuple(constants))
 
 
 @njit(cache=True, inline="always")

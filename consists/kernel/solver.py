@@ -69,7 +69,7 @@ def dense_rows(y0, K, h, theta, PD, rows, c, out):
 def _guard_rows(cand, P):
     """The rows of the state that :func:`~consists.kernel.rhs.guard_values` reads for the guards ``cand``:
     the positions and speeds of a connection's two bodies, a braked body's speed."""
-    n, n_conn_g, ik, front, rear, br_body, gmap = P.n, P.n_conn_guards, P.ik, P.front, P.rear, P.br_body, P.gmap  # (P: params.py)
+    n, n_conn_g, ik, front, rear, br_body, gmap = P.n, P.n_conn_guards, P.ik, P.front, P.rear, P.br_body, P.gmap
     rows = np.empty(4 * cand.size, dtype=np.int64)
     nr = 0
     for q in range(cand.size):
